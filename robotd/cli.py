@@ -1,0 +1,241 @@
+"""Every ``robotd ...`` subcommand: parse the arguments, call the handler, report errors.
+
+This module stays thin and light: it imports only argparse at start, and each handler's module
+only when its command runs, so ``robotd --version`` or ``robotd tables inspect`` never pays for
+OpenCV.  A handler takes the parsed arguments and returns the exit code; bad input raises a
+:class:`~robotd.errors.RobotdError`, which becomes one line on stderr and its exit code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import os
+import sys
+from collections.abc import Callable, Sequence
+from typing import cast
+
+from robotd._version import __version__
+from robotd.errors import RobotdError
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors exit 2 with one line (argparse's own contract)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _handler(target: str) -> Handler:
+    """A handler given as ``module:function``, imported when the command runs."""
+
+    def run(args: argparse.Namespace) -> int:
+        module_name, _, attr = target.partition(":")
+        function = cast(Handler, getattr(importlib.import_module(module_name), attr))
+        return function(args)
+
+    return run
+
+
+def _add_config_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", metavar="F",
+                        help="TOML config (default /etc/robotd/robotd.toml, else built-ins)")
+
+
+def _add_hal_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--hal", metavar="URL",
+                        help="robot backend, e.g. sim://pbig?seed=3 or serial:///dev/ttyUSB0")
+    parser.add_argument("--camera", metavar="URL",
+                        help="camera backend, if not the robot's own (v4l2:///dev/video0, "
+                             "file:///path/run.mp4, sim://)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The whole command line."""
+    parser = _Parser(prog="robotd", description="The on-robot runtime of a small learning "
+                     "mobile robot, and the tools to set it up, watch it and move its tables.")
+    parser.add_argument("--version", action="version", version=f"robotd {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+
+    # run ---------------------------------------------------------------------------------
+    run = sub.add_parser("run", help="run the daemon")
+    _add_config_args(run)
+    _add_hal_args(run)
+    run.add_argument("--state-dir", metavar="D", help="where the learned tables live")
+    run.add_argument("--ticks", type=int, metavar="N", help="stop cleanly after N ticks")
+    run.add_argument("--fast", action="store_true", help="run on simulated time (no sleeping)")
+    run.add_argument("--seed", type=int, metavar="S", help="seed of every random choice")
+    run.add_argument("--mode", choices=("learn", "run"), help="learn online, or only act")
+    run.add_argument("--telemetry", metavar="ENDPOINT", help="ZeroMQ PUB endpoint to bind")
+    run.add_argument("--control", metavar="ENDPOINT", help="ZeroMQ control endpoint to bind")
+    run.add_argument("--robot-id", metavar="ID", help="robot id (default: config, else host)")
+    run.add_argument("--log-level", choices=("debug", "info", "warning", "error"))
+    run.set_defaults(handler=_handler("robotd.daemon:cmd_run"))
+
+    # watch / record / replay ----------------------------------------------------------------
+    watch = sub.add_parser("watch", help="live view of one robot's telemetry, or a fleet's")
+    watch.add_argument("endpoints", nargs="*", metavar="ENDPOINT",
+                       help="telemetry endpoints (default tcp://127.0.0.1:5555)")
+    watch.add_argument("--topic", action="append", metavar="T",
+                       help="only this topic (repeatable)")
+    watch.add_argument("--json", action="store_true", help="one JSON object per message")
+    watch.add_argument("--count", type=int, metavar="N", help="stop after N messages")
+    watch.add_argument("--timeout", type=float, metavar="S",
+                       help="give up after S seconds without a message")
+    watch.set_defaults(handler=_handler("robotd.watch:cmd_watch"))
+
+    record = sub.add_parser("record", help="record telemetry to a file")
+    record.add_argument("file", metavar="FILE")
+    record.add_argument("endpoints", nargs="*", metavar="ENDPOINT")
+    record.add_argument("--count", type=int, metavar="N", help="stop after N messages")
+    record.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    record.set_defaults(handler=_handler("robotd.watch:cmd_record"))
+
+    replay = sub.add_parser("replay", help="print or re-publish a telemetry recording")
+    replay.add_argument("file", metavar="FILE")
+    replay.add_argument("--publish", metavar="ENDPOINT", help="re-publish on this endpoint")
+    replay.add_argument("--speed", type=float, default=1.0, help="time scale when publishing")
+    replay.add_argument("--json", action="store_true", help="one JSON object per message")
+    replay.set_defaults(handler=_handler("robotd.watch:cmd_replay"))
+
+    # hal check ------------------------------------------------------------------------------
+    hal = sub.add_parser("hal", help="hardware bring-up")
+    hal_sub = hal.add_subparsers(dest="hal_command", metavar="SUBCOMMAND", required=True,
+                                 parser_class=_Parser)
+    check = hal_sub.add_parser("check", help="self-test every device, one line per check")
+    _add_config_args(check)
+    _add_hal_args(check)
+    check.add_argument("--json", action="store_true")
+    check.set_defaults(handler=_handler("robotd.hal.check:cmd_check"))
+
+    # plan show --------------------------------------------------------------------------------
+    plan = sub.add_parser("plan", help="the reactive behaviour plan (SBM/DBM trees)")
+    plan_sub = plan.add_subparsers(dest="plan_command", metavar="SUBCOMMAND", required=True,
+                                   parser_class=_Parser)
+    show = plan_sub.add_parser("show", help="print the plan as text or Graphviz dot")
+    _add_config_args(show)
+    show.add_argument("--state-dir", metavar="D", help="show the learned plan of this robot")
+    show.add_argument("--tables", metavar="FILE", help="show the plan in a tables file")
+    show.add_argument("--dot", action="store_true", help="Graphviz dot instead of text")
+    show.set_defaults(handler=_handler("robotd.asm.plan_cli:cmd_plan_show"))
+
+    # tables -----------------------------------------------------------------------------------
+    tables = sub.add_parser("tables", help="inspect, export, import and compare learned tables")
+    tables_sub = tables.add_subparsers(dest="tables_command", metavar="SUBCOMMAND",
+                                       required=True, parser_class=_Parser)
+    inspect = tables_sub.add_parser("inspect", help="header, sizes, counts and signature")
+    inspect.add_argument("file", metavar="FILE")
+    inspect.add_argument("--json", action="store_true")
+    inspect.set_defaults(handler=_handler("robotd.persist.cli:cmd_inspect"))
+    export = tables_sub.add_parser("export", help="a consistent copy of a robot's tables")
+    export.add_argument("--state-dir", metavar="D", required=True)
+    export.add_argument("-o", "--output", metavar="FILE", required=True)
+    export.set_defaults(handler=_handler("robotd.persist.cli:cmd_export"))
+    imp = tables_sub.add_parser("import", help="load another robot's tables")
+    imp.add_argument("file", metavar="FILE")
+    imp.add_argument("--state-dir", metavar="D", required=True)
+    imp.add_argument("--mode", choices=("replace", "merge"), default="merge")
+    _add_config_args(imp)
+    imp.set_defaults(handler=_handler("robotd.persist.cli:cmd_import"))
+    diff = tables_sub.add_parser("diff", help="what differs between two tables files")
+    diff.add_argument("a", metavar="A")
+    diff.add_argument("b", metavar="B")
+    diff.add_argument("--json", action="store_true")
+    diff.set_defaults(handler=_handler("robotd.persist.cli:cmd_diff"))
+
+    # experiment ---------------------------------------------------------------------------------
+    experiment = sub.add_parser("experiment", help="reproduce the paper's experiments")
+    exp_sub = experiment.add_subparsers(dest="experiment_command", metavar="EXPERIMENT",
+                                        required=True, parser_class=_Parser)
+    pbig = exp_sub.add_parser("pbig", help="learn the action patterns of the PBIG task (Table I)")
+    _add_config_args(pbig)
+    pbig.add_argument("--learner", choices=("spql", "q", "dyna", "hand"), default="spql")
+    pbig.add_argument("--trials", type=int, default=10)
+    pbig.add_argument("--starts", type=int, default=2, help="initial positions (Fig. 9)")
+    pbig.add_argument("--seed", type=int, default=0)
+    pbig.add_argument("--seeds", type=int, default=1, metavar="N",
+                      help="repeat over N seeds from --seed and report medians")
+    pbig.add_argument("--tables", metavar="FILE", help="start from these learned tables")
+    pbig.add_argument("--no-learn", action="store_true", help="use the tables, learn nothing")
+    pbig.add_argument("--save-tables", metavar="FILE", help="write the learned tables here")
+    pbig.add_argument("--json", action="store_true")
+    pbig.add_argument("--plot", metavar="OUT.png", help="draw the learning curves")
+    pbig.set_defaults(handler=_handler("robotd.experiments.pbig:cmd_pbig"))
+    plan_exp = exp_sub.add_parser("plan", help="learn the DBMs of two tasks (Table II)")
+    _add_config_args(plan_exp)
+    plan_exp.add_argument("--trials", type=int, default=5)
+    plan_exp.add_argument("--seed", type=int, default=0)
+    plan_exp.add_argument("--seeds", type=int, default=1, metavar="N",
+                          help="repeat over N seeds from --seed and report medians")
+    plan_exp.add_argument("--json", action="store_true")
+    plan_exp.set_defaults(handler=_handler("robotd.experiments.plan:cmd_plan"))
+
+    # vision -------------------------------------------------------------------------------------
+    vision = sub.add_parser("vision", help="colour segmentation tools for setting a robot up")
+    vision_sub = vision.add_subparsers(dest="vision_command", metavar="SUBCOMMAND",
+                                       required=True, parser_class=_Parser)
+    detect = vision_sub.add_parser("detect", help="the detections in one image")
+    detect.add_argument("image", metavar="IMAGE")
+    _add_config_args(detect)
+    detect.add_argument("--pan", type=float, default=0.0, metavar="DEG",
+                        help="pan angle of the head when the image was taken")
+    detect.add_argument("--json", action="store_true")
+    detect.set_defaults(handler=_handler("robotd.vision.tools:cmd_detect"))
+    vinspect = vision_sub.add_parser("inspect", help="draw masks, blobs and bearings")
+    vinspect.add_argument("image", metavar="IMAGE")
+    vinspect.add_argument("-o", "--output", metavar="OUT.png", required=True)
+    _add_config_args(vinspect)
+    vinspect.add_argument("--pan", type=float, default=0.0, metavar="DEG")
+    vinspect.set_defaults(handler=_handler("robotd.vision.tools:cmd_inspect"))
+    calibrate = vision_sub.add_parser("calibrate", help="suggest an HSV range for an object")
+    calibrate.add_argument("image", metavar="IMAGE")
+    calibrate.add_argument("--object", required=True, metavar="LABEL")
+    calibrate.add_argument("--roi", required=True, metavar="X,Y,W,H")
+    calibrate.add_argument("--json", action="store_true")
+    calibrate.set_defaults(handler=_handler("robotd.vision.tools:cmd_calibrate"))
+
+    # bench ------------------------------------------------------------------------------------
+    bench = sub.add_parser("bench", help="the performance budget, side by side")
+    bench.add_argument("--json", action="store_true")
+    bench.add_argument("--plot", metavar="OUT.png")
+    bench.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
+    bench.add_argument("--only", action="append", metavar="SECTION",
+                       help="run only this section (repeatable)")
+    bench.set_defaults(handler=_handler("robotd.bench:cmd_bench"))
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``robotd`` console script and of ``python -m robotd``."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler: Handler | None = getattr(args, "handler", None)
+    if handler is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return handler(args)
+    except RobotdError as exc:
+        print(f"robotd: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        # `robotd watch | head`: the reader went away; that is not an error of ours.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+    except Exception as exc:
+        if os.environ.get("ROBOTD_DEBUG"):
+            raise
+        logging.getLogger("robotd").debug("unexpected error", exc_info=True)
+        print(f"robotd: internal error: {type(exc).__name__}: {exc} "
+              "(run with ROBOTD_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

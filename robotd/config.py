@@ -1,0 +1,546 @@
+"""The configuration: TOML (tomllib) into frozen, validated dataclasses.
+
+A file only needs the keys it changes; everything else keeps its default, also inside tables
+(``[vision.objects.box]`` with one key changes that key of the box only).  Every value is
+checked for its type and its range, and the first problem is reported as one line naming the
+file, the key and the bad value, for example::
+
+    /etc/robotd/robotd.toml: [tick] rate_hz = 0: must be in (0, 100]
+
+Unknown keys are errors too (with the nearest known key suggested): a typo must never turn
+into a silently ignored setting on a robot.
+
+The section classes are plain data; the modules that use a section document what its values
+mean.  ``docs/configuration.md`` lists every key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import os
+import socket
+import tomllib
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+
+from robotd.errors import ConfigError
+
+DEFAULT_CONFIG_PATH = Path("/etc/robotd/robotd.toml")
+DEFAULT_STATE_DIR = Path("/var/lib/robotd")
+
+
+def _check(ok: bool, key: str, value: object, message: str) -> None:
+    """Raise the validation error the loader turns into ``[section] key = value: message``."""
+    if not ok:
+        raise _InvalidValueError(key, value, message)
+
+
+class _InvalidValueError(ValueError):
+    def __init__(self, key: str, value: object, message: str) -> None:
+        super().__init__(f"{key} = {value!r}: {message}")
+        self.key = key
+
+
+def _positive(obj: object, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        _check(value > 0, name, value, "must be positive")
+
+
+# --- sections -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Who this robot is and its body's dimensions."""
+
+    id: str = ""  # empty: the host name
+    wheel_base_mm: float = 200.0
+    max_speed_mm_s: float = 300.0
+
+    def __post_init__(self) -> None:
+        _check(len(self.id) <= 64 and self.id.isprintable(), "id", self.id,
+               "must be at most 64 printable characters")
+        _positive(self, "wheel_base_mm", "max_speed_mm_s")
+
+    @property
+    def robot_id(self) -> str:
+        """The configured id, or the host name when none is set."""
+        return self.id or socket.gethostname()
+
+
+@dataclass(frozen=True)
+class HalConfig:
+    """Which backends to use: the robot's body, and optionally a separate camera."""
+
+    url: str = "sim://pbig"
+    camera_url: str = ""  # empty: the camera of the robot backend (the simulator has one)
+    trace: bool = False  # log every serial frame (pyserial's spy://)
+
+    def __post_init__(self) -> None:
+        _check("://" in self.url, "url", self.url, "must be an URL such as sim://pbig")
+        _check(not self.camera_url or "://" in self.camera_url, "camera_url", self.camera_url,
+               "must be empty or an URL such as v4l2:///dev/video0")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The camera: image size, frame rate, field of view and where it sits on the robot."""
+
+    width_px: int = 320
+    height_px: int = 240
+    fps: float = 15.0
+    hfov_deg: float = 60.0
+    height_mm: float = 250.0  # lens above the floor
+    tilt_deg: float = -20.0  # the head's default tilt (negative: looking down)
+
+    def __post_init__(self) -> None:
+        _check(16 <= self.width_px <= 4096, "width_px", self.width_px, "must be in [16, 4096]")
+        _check(16 <= self.height_px <= 4096, "height_px", self.height_px, "must be in [16, 4096]")
+        _check(0 < self.fps <= 240, "fps", self.fps, "must be in (0, 240]")
+        _check(1 <= self.hfov_deg < 180, "hfov_deg", self.hfov_deg, "must be in [1, 180)")
+        _check(0 < self.height_mm <= 2000, "height_mm", self.height_mm, "must be in (0, 2000]")
+        _check(-90 <= self.tilt_deg <= 90, "tilt_deg", self.tilt_deg, "must be in [-90, 90]")
+
+
+@dataclass(frozen=True)
+class PanTiltConfig:
+    """The head's mechanical range, degrees (pan positive left, tilt positive up)."""
+
+    pan_min_deg: float = -90.0
+    pan_max_deg: float = 90.0
+    tilt_min_deg: float = -45.0
+    tilt_max_deg: float = 20.0
+
+    def __post_init__(self) -> None:
+        _check(self.pan_min_deg < self.pan_max_deg, "pan_min_deg", self.pan_min_deg,
+               "must be below pan_max_deg")
+        _check(self.tilt_min_deg < self.tilt_max_deg, "tilt_min_deg", self.tilt_min_deg,
+               "must be below tilt_max_deg")
+
+
+@dataclass(frozen=True)
+class PowerConfig:
+    """Battery voltages that count as empty and full."""
+
+    empty_v: float = 6.0
+    full_v: float = 8.4
+
+    def __post_init__(self) -> None:
+        _check(0 < self.empty_v < self.full_v, "empty_v", self.empty_v,
+               "must be positive and below full_v")
+
+
+@dataclass(frozen=True)
+class TickConfig:
+    """The control loop's rate."""
+
+    rate_hz: float = 10.0
+
+    def __post_init__(self) -> None:
+        _check(0 < self.rate_hz <= 100, "rate_hz", self.rate_hz, "must be in (0, 100]")
+
+    @property
+    def period_s(self) -> float:
+        """Seconds per tick."""
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
+class ColourConfig:
+    """An object's colour as an HSV box (OpenCV ranges: hue 0..179, s and v 0..255).
+
+    ``hue_min > hue_max`` wraps around 180, as red does (e.g. 170 .. 10).
+    """
+
+    hue_min: int = 0
+    hue_max: int = 179
+    sat_min: int = 0
+    sat_max: int = 255
+    val_min: int = 0
+    val_max: int = 255
+    min_area_px: int = 20
+    # Area-to-distance model: distance_m = distance_k / sqrt(area_px) (see docs/vision.md).
+    distance_k: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in ("hue_min", "hue_max"):
+            value = getattr(self, name)
+            _check(0 <= value <= 179, name, value, "must be in [0, 179]")
+        for name in ("sat_min", "sat_max", "val_min", "val_max"):
+            value = getattr(self, name)
+            _check(0 <= value <= 255, name, value, "must be in [0, 255]")
+        _check(self.sat_min <= self.sat_max, "sat_min", self.sat_min, "must not exceed sat_max")
+        _check(self.val_min <= self.val_max, "val_min", self.val_min, "must not exceed val_max")
+        _check(self.min_area_px >= 1, "min_area_px", self.min_area_px, "must be at least 1")
+        _positive(self, "distance_k")
+
+
+def _default_objects() -> dict[str, ColourConfig]:
+    return {
+        "box": ColourConfig(hue_min=170, hue_max=15, sat_min=120, val_min=60, distance_k=60.0),
+        "goal": ColourConfig(hue_min=100, hue_max=130, sat_min=120, val_min=50,
+                             distance_k=80.0),
+        "charger": ColourConfig(hue_min=45, hue_max=85, sat_min=120, val_min=50,
+                                distance_k=40.0),
+    }
+
+
+@dataclass(frozen=True)
+class VisionConfig:
+    """Colour segmentation: one HSV range per object label."""
+
+    objects: dict[str, ColourConfig] = field(default_factory=_default_objects)
+    open_kernel_px: int = 3  # morphological opening removes speckle noise smaller than this
+
+    def __post_init__(self) -> None:
+        _check(bool(self.objects), "objects", self.objects, "must name at least one object")
+        _check(1 <= self.open_kernel_px <= 15, "open_kernel_px", self.open_kernel_px,
+               "must be in [1, 15]")
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """The grid Bayesian filter of each logical sensor."""
+
+    bearing_cell_deg: float = 5.0
+    motion_noise_deg: float = 2.0  # diffusion per tick while the robot moves
+    detection_sigma_deg: float = 3.0
+    detection_probability: float = 0.9  # P(detected | in view), for negative information
+    known_threshold: float = 0.4  # below this peak mass in one state the object is "not known"
+
+    def __post_init__(self) -> None:
+        _check(0.5 <= self.bearing_cell_deg <= 45 and (360 / self.bearing_cell_deg).is_integer(),
+               "bearing_cell_deg", self.bearing_cell_deg, "must divide 360 and be in [0.5, 45]")
+        _check(self.motion_noise_deg >= 0, "motion_noise_deg", self.motion_noise_deg,
+               "must not be negative")
+        _positive(self, "detection_sigma_deg")
+        _check(0 < self.detection_probability < 1, "detection_probability",
+               self.detection_probability, "must be in (0, 1)")
+        _check(0 < self.known_threshold < 1, "known_threshold", self.known_threshold,
+               "must be in (0, 1)")
+
+
+@dataclass(frozen=True)
+class PrimitiveActionConfig:
+    """One primitive motor action: wheel speeds held for a duration."""
+
+    left_mm_s: float
+    right_mm_s: float
+    duration_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("left_mm_s", "right_mm_s"):
+            value = getattr(self, name)
+            _check(math.isfinite(value) and abs(value) <= 1000, name, value,
+                   "must be within +-1000 mm/s")
+        _check(0 < self.duration_s <= 10, "duration_s", self.duration_s, "must be in (0, 10]")
+
+
+def _default_primitives() -> dict[str, PrimitiveActionConfig]:
+    # The paper's Fig. 8a naming: F forward, L/R left/right; FFL = forward, a little left.
+    return {
+        "moveF": PrimitiveActionConfig(200.0, 200.0),
+        "moveFFL": PrimitiveActionConfig(150.0, 200.0),
+        "moveFFR": PrimitiveActionConfig(200.0, 150.0),
+        "moveFL": PrimitiveActionConfig(80.0, 200.0),
+        "moveFR": PrimitiveActionConfig(200.0, 80.0),
+        "moveB": PrimitiveActionConfig(-150.0, -150.0),
+        "turnL": PrimitiveActionConfig(-100.0, 100.0),
+        "turnR": PrimitiveActionConfig(100.0, -100.0),
+    }
+
+
+@dataclass(frozen=True)
+class ActionsConfig:
+    """The primitive motor actions of the action pattern layer, by name."""
+
+    primitives: dict[str, PrimitiveActionConfig] = field(default_factory=_default_primitives)
+
+    def __post_init__(self) -> None:
+        _check(len(self.primitives) >= 2, "primitives", sorted(self.primitives),
+               "needs at least two actions")
+
+
+@dataclass(frozen=True)
+class LearnConfig:
+    """The learner of the action patterns and the DBMs, and its parameters."""
+
+    learner: Literal["spql", "q", "dyna", "hand"] = "spql"
+    alpha: float = 0.1
+    gamma: float = 0.95
+    epsilon: float = 0.1
+    eta: float = 0.5
+    reward_threshold: float = 0.5
+    max_ltm_edges: int = 20000
+
+    def __post_init__(self) -> None:
+        _check(0 < self.alpha <= 1, "alpha", self.alpha, "must be in (0, 1]")
+        _check(0 <= self.gamma <= 1, "gamma", self.gamma, "must be in [0, 1]")
+        _check(0 <= self.epsilon <= 1, "epsilon", self.epsilon, "must be in [0, 1]")
+        _check(self.eta >= 0, "eta", self.eta, "must not be negative")
+        _check(self.max_ltm_edges >= 100, "max_ltm_edges", self.max_ltm_edges,
+               "must be at least 100")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """How the daemon runs: learning online or only using what it has learned."""
+
+    mode: Literal["learn", "run"] = "learn"
+    seed: int = 0
+    episode_timeout_s: float = 120.0  # simulator only: a learning episode's time limit
+
+    def __post_init__(self) -> None:
+        _check(self.seed >= 0, "seed", self.seed, "must not be negative")
+        _positive(self, "episode_timeout_s")
+
+
+@dataclass(frozen=True)
+class PersistConfig:
+    """Where the learned tables live and how often they are saved."""
+
+    state_dir: str = str(DEFAULT_STATE_DIR)
+    debounce_s: float = 5.0  # save this long after the last change ...
+    max_interval_s: float = 60.0  # ... but at least this often while changes keep coming
+
+    def __post_init__(self) -> None:
+        _check(bool(self.state_dir), "state_dir", self.state_dir, "must not be empty")
+        _check(self.debounce_s >= 0, "debounce_s", self.debounce_s, "must not be negative")
+        _check(self.max_interval_s >= self.debounce_s, "max_interval_s", self.max_interval_s,
+               "must be at least debounce_s")
+
+
+def _default_rates() -> dict[str, float]:
+    return {"health": 1.0, "perception": 5.0, "asm": 5.0, "learn": 1.0, "event": 50.0}
+
+
+@dataclass(frozen=True)
+class TelemetryConfig:
+    """The ZeroMQ PUB socket and the highest rate of each topic (messages per second)."""
+
+    endpoint: str = "tcp://127.0.0.1:5555"
+    rates_hz: dict[str, float] = field(default_factory=_default_rates)
+    send_hwm: int = 100  # messages queued per subscriber before ZeroMQ drops (never blocks)
+
+    def __post_init__(self) -> None:
+        _check("://" in self.endpoint, "endpoint", self.endpoint,
+               "must be a ZeroMQ endpoint such as tcp://127.0.0.1:5555")
+        for topic, rate in self.rates_hz.items():
+            _check(topic in _default_rates(), f"rates_hz.{topic}", rate,
+                   f"unknown topic (known: {', '.join(_default_rates())})")
+            _check(0 <= rate <= 1000, f"rates_hz.{topic}", rate, "must be in [0, 1000]")
+        _check(1 <= self.send_hwm <= 100000, "send_hwm", self.send_hwm,
+               "must be in [1, 100000]")
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """The control socket; any bind but loopback needs CURVE keys."""
+
+    endpoint: str = "tcp://127.0.0.1:5556"
+    authorized_keys_dir: str = "/etc/robotd/clients.d"  # public keys of allowed clients
+    max_request_bytes: int = 65536
+
+    def __post_init__(self) -> None:
+        _check("://" in self.endpoint, "endpoint", self.endpoint,
+               "must be a ZeroMQ endpoint such as tcp://127.0.0.1:5556")
+        _check(self.max_request_bytes >= 64, "max_request_bytes", self.max_request_bytes,
+               "must be at least 64")
+
+
+@dataclass(frozen=True)
+class LogConfig:
+    """Logging."""
+
+    level: Literal["debug", "info", "warning", "error"] = "info"
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole configuration of one robot."""
+
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    hal: HalConfig = field(default_factory=HalConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    pantilt: PanTiltConfig = field(default_factory=PanTiltConfig)
+    power: PowerConfig = field(default_factory=PowerConfig)
+    tick: TickConfig = field(default_factory=TickConfig)
+    vision: VisionConfig = field(default_factory=VisionConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    actions: ActionsConfig = field(default_factory=ActionsConfig)
+    learn: LearnConfig = field(default_factory=LearnConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+    persist: PersistConfig = field(default_factory=PersistConfig)
+    telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+
+
+# --- loading ------------------------------------------------------------------------------
+
+T = TypeVar("T")
+
+
+def _type_name(hint: Any) -> str:
+    origin = get_origin(hint)
+    if hint is bool:
+        return "a boolean"
+    if hint is int:
+        return "an integer"
+    if hint is float:
+        return "a number"
+    if hint is str:
+        return "a string"
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in get_args(hint))
+    if origin in (tuple, list):
+        return "an array"
+    if origin is dict or dataclasses.is_dataclass(hint):
+        return "a table"
+    return str(hint)
+
+
+def _convert(hint: Any, value: Any, where: str, base: Any) -> Any:
+    origin = get_origin(hint)
+    bad = ConfigError(f"{_loc(where)} = {value!r}: expected {_type_name(hint)}")
+    if origin in (types.UnionType, typing.Union):
+        options = [a for a in get_args(hint) if a is not type(None)]
+        return _convert(options[0], value, where, base)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise bad
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise bad
+        if not math.isfinite(value):
+            raise ConfigError(f"{_loc(where)} = {value!r}: must be a finite number")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise bad
+        return value
+    if origin is Literal:
+        if value not in get_args(hint) or type(value) is not type(get_args(hint)[0]):
+            raise bad
+        return value
+    if origin is tuple:
+        if not isinstance(value, list):
+            raise bad
+        args = get_args(hint)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(args[0], v, f"{where}[{i}]", None) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{_loc(where)} = {value!r}: expected {len(args)} values")
+        return tuple(_convert(a, v, f"{where}[{i}]", None)
+                     for i, (a, v) in enumerate(zip(args, value, strict=True)))
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise bad
+        _, value_hint = get_args(hint)
+        base_map = base if isinstance(base, Mapping) else {}
+        merged = dict(base_map)
+        for key, item in value.items():
+            merged[key] = _convert(value_hint, item, f"{where}.{key}", base_map.get(key))
+        return merged
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
+        if not isinstance(value, dict):
+            raise bad
+        return _from_mapping(hint, value, where, base)
+    raise TypeError(f"config loader cannot convert {hint!r}")  # a bug in a section class
+
+
+def _from_mapping(cls: type[T], data: Mapping[str, Any], where: str, base: T | None) -> T:
+    hints = get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+    for key in data:
+        if key not in names:
+            close = difflib.get_close_matches(key, names, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise ConfigError(f"{_section(where)}: unknown key {key!r}{hint}")
+    kwargs: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        if base is not None:
+            default = getattr(base, f.name)
+        elif f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            default = f.default_factory()
+        else:
+            default = dataclasses.MISSING
+        if f.name in data:
+            kwargs[f.name] = _convert(hints[f.name], data[f.name], _join(where, f.name),
+                                      default if default is not dataclasses.MISSING else None)
+        elif default is dataclasses.MISSING:
+            raise ConfigError(f"{_section(where)}: missing key {f.name!r}")
+        else:
+            kwargs[f.name] = default
+    try:
+        return cls(**kwargs)
+    except _InvalidValueError as exc:
+        raise ConfigError(f"{_section(where)} {exc}") from None
+
+
+def _join(where: str, key: str) -> str:
+    return f"{where}.{key}" if where else key
+
+
+def _loc(where: str) -> str:
+    """``a.b.c`` -> ``[a.b] c``: the TOML table and the key, as a user finds them."""
+    section, _, key = where.rpartition(".")
+    return f"{_section(section)} {key}"
+
+
+def _section(where: str) -> str:
+    return f"[{where}]" if where else "[top level]"
+
+
+def config_from_dict(data: Mapping[str, Any], *, source: str = "config") -> Config:
+    """Build a :class:`Config` from parsed TOML (or any nested mapping)."""
+    try:
+        return _from_mapping(Config, data, "", None)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+
+
+def load_config(path: str | os.PathLike[str] | None = None) -> Config:
+    """Load ``path``; with ``None``, the default file if it exists, else the defaults."""
+    if path is None:
+        if not DEFAULT_CONFIG_PATH.exists():
+            return Config()
+        path = DEFAULT_CONFIG_PATH
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the config: {exc.strerror or exc}") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not a UTF-8 text file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: malformed TOML: {exc}") from None
+    return config_from_dict(data, source=str(path))
+
+
+def with_overrides(config: Config, **sections: Mapping[str, Any]) -> Config:
+    """A copy of ``config`` with some values replaced, e.g. ``run={"seed": 3}`` (validated)."""
+    replaced: dict[str, Any] = {}
+    for name, values in sections.items():
+        current = getattr(config, name)
+        try:
+            replaced[name] = dataclasses.replace(current, **values)
+        except _InvalidValueError as exc:
+            raise ConfigError(f"[{name}] {exc}") from None
+    return dataclasses.replace(config, **replaced)
