@@ -1,0 +1,53 @@
+"""The command line: names, exit codes, and that light commands stay light."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from robotd import __version__
+from robotd.cli import build_parser, main
+
+
+def test_version(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"robotd {__version__}"
+
+
+def test_no_command_prints_help_and_fails(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([]) == 2
+    assert "COMMAND" in capsys.readouterr().err
+
+
+def test_usage_errors_exit_2_with_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["run", "--ticks", "many"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "invalid int value" in err[0]
+
+
+@pytest.mark.parametrize("command", [
+    ["run"], ["watch"], ["record", "f"], ["replay", "f"], ["hal", "check"], ["plan", "show"],
+    ["tables", "inspect", "f"], ["tables", "export", "--state-dir", "d", "-o", "f"],
+    ["tables", "import", "f", "--state-dir", "d"], ["tables", "diff", "a", "b"],
+    ["experiment", "pbig"], ["experiment", "plan"], ["vision", "detect", "i"],
+    ["vision", "inspect", "i", "-o", "o.png"], ["bench"],
+])
+def test_every_documented_command_parses(command: list[str]) -> None:
+    args = build_parser().parse_args(command)
+    assert callable(args.handler)
+
+
+def test_python_m_robotd_and_version_do_not_import_cv2_or_numpy() -> None:
+    code = ("import sys, runpy; sys.argv = ['robotd', '--version']\n"
+            "try:\n    runpy.run_module('robotd', run_name='__main__')\n"
+            "except SystemExit:\n    pass\n"
+            "print(sorted(m for m in ('cv2', 'numpy', 'zmq', 'serial') if m in sys.modules))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=60, check=True)
+    assert result.stdout.strip().splitlines() == [f"robotd {__version__}", "[]"]

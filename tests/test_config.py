@@ -1,0 +1,110 @@
+"""The config loader: defaults, partial overrides, and one clear line for every bad value."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from robotd.config import Config, config_from_dict, load_config, with_overrides
+from robotd.errors import ConfigError
+
+
+def test_defaults_match_the_architecture_page() -> None:
+    config = Config()
+    assert config.tick.rate_hz == 10
+    assert (config.camera.width_px, config.camera.height_px) == (320, 240)
+    assert config.camera.fps == 15
+    assert config.camera.hfov_deg == 60
+    assert config.telemetry.endpoint == "tcp://127.0.0.1:5555"
+    assert config.control.endpoint == "tcp://127.0.0.1:5556"
+    assert config.persist.state_dir == "/var/lib/robotd"
+    assert set(config.vision.objects) == {"box", "goal", "charger"}
+
+
+def test_a_partial_table_changes_only_its_keys() -> None:
+    config = config_from_dict({"vision": {"objects": {"box": {"hue_min": 160}}}})
+    box = config.vision.objects["box"]
+    assert box.hue_min == 160
+    assert box.hue_max == Config().vision.objects["box"].hue_max
+    assert set(config.vision.objects) == {"box", "goal", "charger"}
+
+
+def test_a_new_object_can_be_added() -> None:
+    config = config_from_dict({"vision": {"objects": {"ball": {"hue_min": 20, "hue_max": 30}}}})
+    assert config.vision.objects["ball"].hue_max == 30
+    assert "box" in config.vision.objects
+
+
+@pytest.mark.parametrize(("data", "message"), [
+    ({"tick": {"rate_hz": 0}}, "[tick] rate_hz = 0.0: must be in (0, 100]"),
+    ({"tick": {"rate_hz": "fast"}}, "[tick] rate_hz = 'fast': expected a number"),
+    ({"tick": {"rat_hz": 5}}, "[tick]: unknown key 'rat_hz' (did you mean rate_hz?)"),
+    ({"camera": {"width_px": 320.5}}, "[camera] width_px = 320.5: expected an integer"),
+    ({"camera": {"width_px": True}}, "[camera] width_px = True: expected an integer"),
+    ({"vision": {"objects": {"box": {"hue_min": 200}}}},
+     "[vision.objects.box] hue_min = 200: must be in [0, 179]"),
+    ({"learn": {"learner": "sarsa"}}, "[learn] learner = 'sarsa': expected one of"),
+    ({"learn": {"alpha": 0}}, "[learn] alpha = 0.0: must be in (0, 1]"),
+    ({"actions": {"primitives": {"spin": {"left_mm_s": 1.0}}}},
+     "[actions.primitives.spin]: missing key 'right_mm_s'"),
+    ({"persist": {"debounce_s": 10, "max_interval_s": 5}},
+     "[persist] max_interval_s = 5.0: must be at least debounce_s"),
+    ({"robot": "r1"}, "[top level] robot = 'r1': expected a table"),
+    ({"nonsense": {}}, "[top level]: unknown key 'nonsense'"),
+])
+def test_bad_values_name_the_key_and_the_value(data: dict, message: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        config_from_dict(data, source="robotd.toml")
+    assert str(info.value).startswith("robotd.toml: ")
+    assert message in str(info.value)
+
+
+def test_load_reports_malformed_toml_with_the_file_name(tmp_path: Path) -> None:
+    path = tmp_path / "robotd.toml"
+    path.write_text("[tick\nrate_hz = 5\n")
+    with pytest.raises(ConfigError, match=r"robotd\.toml: malformed TOML"):
+        load_config(path)
+
+
+def test_load_reports_binary_and_missing_files(tmp_path: Path) -> None:
+    binary = tmp_path / "b.toml"
+    binary.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(ConfigError, match="not a UTF-8 text file"):
+        load_config(binary)
+    with pytest.raises(ConfigError, match="cannot read the config"):
+        load_config(tmp_path / "missing.toml")
+
+
+def test_load_reads_a_valid_file(tmp_path: Path) -> None:
+    path = tmp_path / "robotd.toml"
+    path.write_text('[robot]\nid = "r7"\n[tick]\nrate_hz = 20\n')
+    config = load_config(path)
+    assert config.robot.robot_id == "r7"
+    assert config.tick.period_s == pytest.approx(0.05)
+
+
+def test_overrides_are_validated() -> None:
+    config = with_overrides(Config(), run={"seed": 4})
+    assert config.run.seed == 4
+    with pytest.raises(ConfigError, match=r"\[run\] seed = -1"):
+        with_overrides(Config(), run={"seed": -1})
+
+
+def test_the_deploy_example_config_is_valid() -> None:
+    example = Path(__file__).resolve().parent.parent / "deploy" / "robotd.toml"
+    config = load_config(example)
+    assert config.hal.url.startswith("serial://")
+
+
+def test_cli_exits_2_with_one_line_on_a_bad_config(tmp_path: Path, robotd_cmd: list[str],
+                                                   subprocess_env: dict[str, str]) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text("[tick]\nrate_hz = -3\n")
+    result = subprocess.run([*robotd_cmd, "run", "--config", str(path), "--fast", "--ticks",
+                             "1", "--state-dir", str(tmp_path / "s")],
+                            capture_output=True, text=True, env=subprocess_env, timeout=60)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert lines == [f"robotd: error: {path}: [tick] rate_hz = -3.0: must be in (0, 100]"]
