@@ -156,7 +156,10 @@ class TickConfig:
 class ColourConfig:
     """An object's colour as an HSV box (OpenCV ranges: hue 0..179, s and v 0..255).
 
-    ``hue_min > hue_max`` wraps around 180, as red does (e.g. 170 .. 10).
+    ``hue_min > hue_max`` wraps around 180, as red does (e.g. 170 .. 10).  ``size_m`` is the
+    object's apparent size (the square root of its visible area seen from the front) for the
+    area-based distance model, used when the blob's base is not in the picture (see
+    docs/vision.md).
     """
 
     hue_min: int = 0
@@ -166,8 +169,7 @@ class ColourConfig:
     val_min: int = 0
     val_max: int = 255
     min_area_px: int = 20
-    # Area-to-distance model: distance_m = distance_k / sqrt(area_px) (see docs/vision.md).
-    distance_k: float = 10.0
+    size_m: float = 0.2
 
     def __post_init__(self) -> None:
         for name in ("hue_min", "hue_max"):
@@ -178,53 +180,117 @@ class ColourConfig:
             _check(0 <= value <= 255, name, value, "must be in [0, 255]")
         _check(self.sat_min <= self.sat_max, "sat_min", self.sat_min, "must not exceed sat_max")
         _check(self.val_min <= self.val_max, "val_min", self.val_min, "must not exceed val_max")
-        _check(self.min_area_px >= 1, "min_area_px", self.min_area_px, "must be at least 1")
-        _positive(self, "distance_k")
+        _check(1 <= self.min_area_px <= 1_000_000, "min_area_px", self.min_area_px,
+               "must be in [1, 1000000]")
+        _check(0 < self.size_m <= 10, "size_m", self.size_m, "must be in (0, 10]")
 
 
 def _default_objects() -> dict[str, ColourConfig]:
     return {
-        "box": ColourConfig(hue_min=170, hue_max=15, sat_min=120, val_min=60, distance_k=60.0),
-        "goal": ColourConfig(hue_min=100, hue_max=130, sat_min=120, val_min=50,
-                             distance_k=80.0),
-        "charger": ColourConfig(hue_min=45, hue_max=85, sat_min=120, val_min=50,
-                                distance_k=40.0),
+        "box": ColourConfig(hue_min=170, hue_max=15, sat_min=120, val_min=60, size_m=0.2),
+        "goal": ColourConfig(hue_min=100, hue_max=130, sat_min=120, val_min=50, size_m=0.35),
+        "charger": ColourConfig(hue_min=45, hue_max=85, sat_min=120, val_min=50, size_m=0.25),
     }
 
 
 @dataclass(frozen=True)
 class VisionConfig:
-    """Colour segmentation: one HSV range per object label."""
+    """Colour segmentation: one HSV range per object label, and the clean-up of the masks.
+
+    ``cleanup``: ``"roi"`` opens only the region of each object's largest blob (cheap),
+    ``"frame"`` opens the whole mask before labelling, ``"none"`` relies on ``min_area_px``
+    alone.  ``head_forward_mm`` is how far the pan axis stands ahead of the wheel axle's centre.
+    """
 
     objects: dict[str, ColourConfig] = field(default_factory=_default_objects)
+    cleanup: Literal["roi", "frame", "none"] = "roi"
     open_kernel_px: int = 3  # morphological opening removes speckle noise smaller than this
+    head_forward_mm: float = 0.0
 
     def __post_init__(self) -> None:
         _check(bool(self.objects), "objects", self.objects, "must name at least one object")
+        for label in self.objects:
+            _check(label.isidentifier() and len(label) <= 32, "objects", label,
+                   "an object label must be a short identifier (letters, digits, _)")
         _check(1 <= self.open_kernel_px <= 15, "open_kernel_px", self.open_kernel_px,
                "must be in [1, 15]")
+        _check(-500 <= self.head_forward_mm <= 500, "head_forward_mm", self.head_forward_mm,
+               "must be within +-500")
+
+
+def _increasing(values: tuple[float, ...]) -> bool:
+    return all(values[i] < values[i + 1] for i in range(len(values) - 1))
 
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """The grid Bayesian filter of each logical sensor."""
+    """The grid Bayesian filter of each logical sensor (see docs/vision.md for each value).
+
+    The belief is a polar grid (bearing cells of ``bearing_cell_deg`` times ``range_cells``
+    log-spaced rings from ``range_min_m`` to ``range_max_m``) around the robot.  The
+    discrete outputs: the bearing states bounded by ``bearing_state_edges_deg`` (positive
+    edges, mirrored to the right: 5 edges give the paper's 11 states) and the distance bands
+    bounded by ``distance_band_edges_m`` and named by ``distance_band_names``.
+    """
 
     bearing_cell_deg: float = 5.0
-    motion_noise_deg: float = 2.0  # diffusion per tick while the robot moves
+    range_cells: int = 12
+    range_min_m: float = 0.1
+    range_max_m: float = 4.0
+    turn_noise: float = 0.06  # sigma of the odometry's turn error, fraction of the turn
+    travel_noise: float = 0.06  # sigma of the travelled distance error, fraction of it
+    drift_deg_per_m: float = 3.0  # sigma of the heading error per metre travelled
+    regrid_mm: float = 100.0  # re-sample the grid around the robot after this much travel
     detection_sigma_deg: float = 3.0
+    detection_range_sigma: float = 0.25  # relative (log-normal) error of a detection's distance
     detection_probability: float = 0.9  # P(detected | in view), for negative information
-    known_threshold: float = 0.4  # below this peak mass in one state the object is "not known"
+    outlier_probability: float = 0.02  # P(a detection is not where the object is)
+    known_threshold: float = 0.5  # below this mass near the peak the object is "not known"
+    known_window_deg: float = 15.0  # half-width of the window that mass is counted in
+    bearing_state_edges_deg: tuple[float, ...] = (3.0, 9.0, 18.0, 30.0, 60.0)
+    distance_band_edges_m: tuple[float, ...] = (0.25, 0.6)
+    distance_band_names: tuple[str, ...] = ("touching", "near", "far")
 
     def __post_init__(self) -> None:
         _check(0.5 <= self.bearing_cell_deg <= 45 and (360 / self.bearing_cell_deg).is_integer(),
                "bearing_cell_deg", self.bearing_cell_deg, "must divide 360 and be in [0.5, 45]")
-        _check(self.motion_noise_deg >= 0, "motion_noise_deg", self.motion_noise_deg,
-               "must not be negative")
-        _positive(self, "detection_sigma_deg")
+        _check(2 <= self.range_cells <= 64, "range_cells", self.range_cells, "must be in [2, 64]")
+        _check(0.01 <= self.range_min_m < self.range_max_m, "range_min_m", self.range_min_m,
+               "must be at least 0.01 and below range_max_m")
+        _check(self.range_max_m <= 100, "range_max_m", self.range_max_m, "must be at most 100")
+        for name in ("turn_noise", "travel_noise"):
+            value = getattr(self, name)
+            _check(0 <= value <= 1, name, value, "must be in [0, 1]")
+        _check(0 <= self.drift_deg_per_m <= 90, "drift_deg_per_m", self.drift_deg_per_m,
+               "must be in [0, 90]")
+        _check(1 <= self.regrid_mm <= 10000, "regrid_mm", self.regrid_mm,
+               "must be in [1, 10000]")
+        _check(0 < self.detection_sigma_deg <= 90, "detection_sigma_deg",
+               self.detection_sigma_deg, "must be in (0, 90]")
+        _check(0 < self.detection_range_sigma <= 5, "detection_range_sigma",
+               self.detection_range_sigma, "must be in (0, 5]")
         _check(0 < self.detection_probability < 1, "detection_probability",
                self.detection_probability, "must be in (0, 1)")
+        _check(0 < self.outlier_probability < 1, "outlier_probability",
+               self.outlier_probability, "must be in (0, 1)")
         _check(0 < self.known_threshold < 1, "known_threshold", self.known_threshold,
                "must be in (0, 1)")
+        _check(0 < self.known_window_deg <= 90, "known_window_deg", self.known_window_deg,
+               "must be in (0, 90]")
+        edges = self.bearing_state_edges_deg
+        _check(1 <= len(edges) <= 20 and edges[0] > 0 and edges[-1] < 180 and _increasing(edges),
+               "bearing_state_edges_deg", list(edges),
+               "must be 1 to 20 increasing angles in (0, 180)")
+        bands = self.distance_band_edges_m
+        _check(len(bands) <= 10 and all(b > 0 for b in bands) and _increasing(bands),
+               "distance_band_edges_m", list(bands), "must be at most 10 increasing distances")
+        names = self.distance_band_names
+        _check(len(names) == len(bands) + 1, "distance_band_names", list(names),
+               f"must name {len(bands) + 1} bands (one more than distance_band_edges_m)")
+        _check(len(set(names)) == len(names) and all(n.isidentifier() for n in names),
+               "distance_band_names", list(names), "must be distinct identifiers")
+        _check("unknown" not in names, "distance_band_names", list(names),
+               "'unknown' is reserved for a belief too spread to tell")
 
 
 @dataclass(frozen=True)
