@@ -1,0 +1,503 @@
+"""The control socket: msgpack requests in, msgpack replies out, polled once per tick.
+
+A ROUTER socket (default ``tcp://127.0.0.1:5556``) that the daemon polls with zero timeout
+once per tick; :meth:`ControlServer.poll` handles at most a few requests, so a flood of them
+costs each tick a bounded amount.  A request is one msgpack map ``{"cmd": NAME, ...}``
+(``docs/control.md``), from a REQ socket (with the empty delimiter) or a DEALER (with or
+without it); the reply is one map with ``ok`` and, on failure, ``error``.
+
+The server validates and dispatches; what a command *does* is a callback the daemon
+registers (``server.register("save", fn)``).  Every malformed request gets an error reply
+(random bytes, a non-map, wrong types, unknown commands or fields, a request over
+``max_request_bytes``, multipart garbage); a request larger still than ``MAXMSGSIZE``
+(16 x ``max_request_bytes``) makes ZeroMQ drop the connection before it is buffered.  Nothing
+a client sends raises out of :meth:`~ControlServer.poll`.
+
+Binding anything but loopback turns on CURVE (:mod:`robotd.curve`): no authorised client
+keys, no start.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import os
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
+
+import msgpack
+import zmq
+
+from robotd.config import ControlConfig
+from robotd.curve import (
+    ZAP_DOMAIN,
+    KeyPair,
+    ZapHandler,
+    load_authorized_keys,
+    server_key_pair,
+)
+from robotd.errors import RobotdError
+from robotd.zmq_util import bind_socket, check_endpoint, connect_socket, is_loopback
+
+if TYPE_CHECKING:
+    from robotd.telemetry import TelemetryPublisher
+
+log = logging.getLogger(__name__)
+
+Handler = Callable[[dict[str, Any]], Mapping[str, Any] | None]
+
+MAX_REQUESTS_PER_POLL = 4
+RESERVED_REPLY_KEYS = frozenset(("ok", "error", "cmd", "id"))
+_MAX_ID_CHARS = 64
+_LOGGED_COMMANDS = frozenset(("pause", "resume", "mode", "save", "export"))  # they change things
+
+
+class ControlError(RobotdError):
+    """The control socket could not start, or a control request failed."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One field of a command: its allowed types, optionally a fixed set of values."""
+
+    types: tuple[type, ...]
+    choices: tuple[object, ...] | None = None
+    required: bool = True
+
+
+BUILTIN_COMMANDS: dict[str, dict[str, Param]] = {
+    "status": {},
+    "pause": {},
+    "resume": {},
+    "mode": {"mode": Param((str,), ("learn", "run"))},
+    "save": {},
+    "export": {},
+    "snapshot": {},
+    "help": {},
+}
+
+
+def _error(message: str, **extra: Any) -> dict[str, Any]:
+    return {"ok": False, "error": message, **extra}
+
+
+def _type_names(types: tuple[type, ...]) -> str:
+    return " or ".join("an integer" if t is int else f"a {t.__name__}" for t in types)
+
+
+class ControlServer:
+    """The daemon's control socket.
+
+    ``__init__`` stores settings; :meth:`open` binds (and, off loopback, sets up CURVE);
+    :meth:`poll` serves.  ``curve`` forces CURVE on (True) or lets the endpoint decide (None);
+    it can never be forced off for a non-loopback bind.
+    """
+
+    def __init__(self, config: ControlConfig, *, state_dir: str | os.PathLike[str],
+                 telemetry: TelemetryPublisher | None = None,
+                 context: zmq.Context[Any] | None = None, curve: bool | None = None,
+                 max_requests_per_poll: int = MAX_REQUESTS_PER_POLL) -> None:
+        self.config = config
+        self.state_dir = Path(state_dir)
+        self._telemetry = telemetry
+        self._context = context
+        self._own_context = context is None
+        self._curve_wanted = curve
+        self._max_per_poll = max(1, int(max_requests_per_poll))
+        self._params: dict[str, dict[str, Param]] = {k: dict(v)
+                                                     for k, v in BUILTIN_COMMANDS.items()}
+        self._handlers: dict[str, Handler] = {"help": self._help}
+        if telemetry is not None:
+            self._handlers["snapshot"] = self._snapshot
+        self._sock: zmq.Socket[bytes] | None = None
+        self._zap: ZapHandler | None = None
+        self._closed = False
+        self._endpoint = ""
+        self._server_keys: KeyPair | None = None
+        self._packer = msgpack.Packer(use_bin_type=True)
+        self.requests = 0
+        self.errors = 0
+        self.replies_dropped = 0
+
+    # --- setup ------------------------------------------------------------------------------
+
+    def register(self, cmd: str, handler: Handler, *,
+                 params: Mapping[str, Param] | None = None) -> None:
+        """Serve ``cmd`` with ``handler(fields) -> reply fields``.
+
+        A built-in command keeps its own fields (``mode`` takes ``mode``); a new command
+        takes the ``params`` given (none by default).  The handler gets the validated fields
+        only; it raises a RobotdError for a clear ``{"ok": false, "error": ...}``.
+        """
+        if not cmd or not cmd.isidentifier():
+            raise ValueError(f"command name {cmd!r} is not an identifier")
+        if cmd not in BUILTIN_COMMANDS:
+            self._params[cmd] = dict(params or {})
+        elif params is not None:
+            raise ValueError(f"built-in command {cmd!r} has fixed fields")
+        self._handlers[cmd] = handler
+
+    def open(self) -> str:
+        """Bind the socket; returns the bound endpoint (an ephemeral port filled in)."""
+        if self._sock is not None:
+            return self._endpoint
+        if self._closed:
+            raise RuntimeError("control server was closed")
+        endpoint = check_endpoint(self.config.endpoint, bind=True)
+        curve = self._curve_wanted or not is_loopback(endpoint)
+        authorized: dict[bytes, str] = {}
+        if curve:
+            authorized = load_authorized_keys(self.config.authorized_keys_dir)
+            if not authorized:
+                raise ControlError(
+                    f"control endpoint {endpoint} needs CURVE (it is not loopback) but "
+                    f"{self.config.authorized_keys_dir} holds no client keys (*.key); add "
+                    "one, or bind tcp://127.0.0.1")
+            self._server_keys = server_key_pair(self.state_dir)
+        if self._context is None:
+            self._context = zmq.Context(io_threads=1)
+        try:
+            if curve:
+                self._zap = ZapHandler(self._context, authorized)
+            self._sock = self._make_socket(endpoint)
+        except RobotdError:
+            self.close()
+            raise
+        log.info("control socket on %s%s", self._endpoint, " (CURVE)" if curve else "")
+        return self._endpoint
+
+    def _make_socket(self, endpoint: str) -> zmq.Socket[bytes]:
+        assert self._context is not None
+        sock: zmq.Socket[bytes] = self._context.socket(zmq.ROUTER)
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.setsockopt(zmq.SNDHWM, 100)
+        sock.setsockopt(zmq.RCVHWM, 100)
+        # Over this ZeroMQ drops the connection before buffering the message: a client
+        # cannot make the daemon hold a gigabyte.  Up to it, an over-long request still
+        # gets a readable error.
+        sock.setsockopt(zmq.MAXMSGSIZE, 16 * self.config.max_request_bytes)
+        if self._server_keys is not None:
+            sock.setsockopt(zmq.CURVE_SERVER, 1)
+            sock.setsockopt(zmq.CURVE_SECRETKEY, self._server_keys.secret)
+            sock.setsockopt(zmq.CURVE_PUBLICKEY, self._server_keys.public)
+            sock.setsockopt(zmq.ZAP_DOMAIN, ZAP_DOMAIN)
+        try:
+            self._endpoint = bind_socket(sock, endpoint, "control socket")
+        except RobotdError:
+            sock.close(0)
+            raise
+        return sock
+
+    @property
+    def endpoint(self) -> str:
+        """The endpoint bound by :meth:`open`, "" before."""
+        return self._endpoint
+
+    @property
+    def curve(self) -> bool:
+        """Whether the socket uses CURVE encryption and client keys."""
+        return self._server_keys is not None
+
+    @property
+    def server_public_key(self) -> bytes | None:
+        """The server's Z85 public key, which clients need (None without CURVE)."""
+        return self._server_keys.public if self._server_keys is not None else None
+
+    def reload_authorized_keys(self) -> int:
+        """Read the client key folder again (e.g. on SIGHUP); returns how many keys count."""
+        if self._zap is None:
+            return 0
+        self._zap.authorized = load_authorized_keys(self.config.authorized_keys_dir)
+        return len(self._zap.authorized)
+
+    def close(self) -> None:
+        """Close the socket and the ZAP handler.  Idempotent."""
+        self._closed = True
+        sock, self._sock = self._sock, None
+        if sock is not None:
+            sock.close(0)
+        if self._zap is not None:
+            self._zap.close()
+            self._zap = None
+        if self._own_context and self._context is not None:
+            self._context.term()
+            self._context = None
+
+    def __enter__(self) -> ControlServer:
+        self.open()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    # --- serving ------------------------------------------------------------------------------
+
+    def poll(self, max_requests: int | None = None) -> int:
+        """Serve waiting requests without blocking (at most a few); returns how many."""
+        sock = self._sock
+        if sock is None:
+            return 0
+        if self._zap is not None:
+            self._zap.poll()
+        limit = self._max_per_poll if max_requests is None else max_requests
+        handled = 0
+        while handled < limit:
+            try:
+                frames = sock.recv_multipart(zmq.NOBLOCK, copy=False)
+            except zmq.Again:
+                break
+            handled += 1
+            self.requests += 1
+            reply = self._serve(frames)
+            try:
+                sock.send_multipart(reply, zmq.NOBLOCK)
+            except zmq.ZMQError:  # the client's queue is full or it went away: drop it
+                self.replies_dropped += 1
+        return handled
+
+    def _serve(self, frames: list[zmq.Frame]) -> list[bytes]:
+        identity = frames[0].bytes
+        rest = frames[1:]
+        if len(rest) >= 2 and len(rest[0]) == 0:  # a REQ client: mirror its empty delimiter
+            envelope, body = [identity, b""], rest[1:]
+        else:
+            envelope, body = [identity], rest
+        if len(body) != 1:
+            reply = _error(f"a request is one msgpack frame, got {len(body)}")
+        elif len(body[0]) > self.config.max_request_bytes:
+            reply = _error(f"request of {len(body[0])} bytes is over the limit of "
+                           f"{self.config.max_request_bytes}")
+        else:
+            reply = self._dispatch(body[0].bytes, _user_id(body[0]))
+        if not reply.get("ok"):
+            self.errors += 1
+        return [*envelope, self._pack(reply)]
+
+    def _pack(self, reply: dict[str, Any]) -> bytes:
+        try:
+            return cast(bytes, self._packer.pack(reply))
+        except (TypeError, ValueError, OverflowError) as exc:
+            log.error("control: reply to %r is not plain data: %s", reply.get("cmd"), exc)
+            fallback = _error(f"internal error: the reply of {reply.get('cmd')!r} "
+                              "could not be encoded")
+            if "id" in reply:
+                fallback["id"] = reply["id"]
+            return cast(bytes, self._packer.pack(fallback))
+
+    def _dispatch(self, raw: bytes, user: str) -> dict[str, Any]:
+        try:
+            request = msgpack.unpackb(raw, raw=False)
+        except Exception as exc:  # msgpack raises many types, RecursionError on deep nesting
+            return _error(f"request is not msgpack ({type(exc).__name__})")
+        if not isinstance(request, dict):
+            return _error(f"request must be a map, got {type(request).__name__}")
+        extra: dict[str, Any] = {}
+        request_id = request.get("id")
+        if request_id is not None:
+            if (isinstance(request_id, bool) or not isinstance(request_id, int | str)
+                    or (isinstance(request_id, str) and len(request_id) > _MAX_ID_CHARS)):
+                return _error("'id' must be an integer or a short string")
+            extra["id"] = request_id
+        cmd = request.get("cmd")
+        if not isinstance(cmd, str):
+            what = "missing" if cmd is None else "must be a string"
+            return _error(f"'cmd' {what}", **extra)
+        spec = self._params.get(cmd)
+        if spec is None:
+            known = ", ".join(sorted(self._params))
+            return _error(f"unknown command {cmd[:40]!r} (known: {known})", **extra)
+        extra["cmd"] = cmd
+        problem = _check_fields(cmd, spec, request)
+        if problem:
+            return _error(problem, **extra)
+        handler = self._handlers.get(cmd)
+        if handler is None:
+            return _error(f"{cmd!r} is not available on this robot", **extra)
+        fields = {name: request[name] for name in spec if name in request}
+        log.log(logging.INFO if cmd in _LOGGED_COMMANDS else logging.DEBUG,
+                "control: %s%s%s", cmd, f" {fields}" if fields else "",
+                f" (from {user})" if user else "")
+        try:
+            result = handler(fields)
+        except RobotdError as exc:
+            return _error(str(exc), **extra)
+        except Exception as exc:  # a handler bug must not stop the daemon
+            log.exception("control: handler of %r failed", cmd)
+            return _error(f"internal error in {cmd!r}: {type(exc).__name__}: {exc}", **extra)
+        reply: dict[str, Any] = {"ok": True}
+        if result:
+            reply.update((k, v) for k, v in result.items() if k not in RESERVED_REPLY_KEYS)
+        reply.update(extra)
+        return reply
+
+    def _help(self, fields: dict[str, Any]) -> dict[str, Any]:
+        return {"commands": sorted(self._handlers)}
+
+    def _snapshot(self, fields: dict[str, Any]) -> dict[str, Any]:
+        assert self._telemetry is not None
+        return {"robot": self._telemetry.robot_id, "topics": self._telemetry.snapshot()}
+
+    @property
+    def stats(self) -> dict[str, int]:
+        """Requests served, error replies, replies dropped, and CURVE handshakes refused."""
+        return {"requests": self.requests, "errors": self.errors,
+                "replies_dropped": self.replies_dropped,
+                "clients_refused": self._zap.denied if self._zap is not None else 0}
+
+
+def _user_id(frame: zmq.Frame) -> str:
+    """The ZAP user id of the sender (its key file's name), "" without CURVE."""
+    try:
+        return str(frame.get("User-Id"))
+    except zmq.ZMQError:
+        return ""
+
+
+def _check_fields(cmd: str, spec: Mapping[str, Param], request: Mapping[Any, Any]) -> str:
+    unknown = sorted(str(k)[:40] for k in request if k not in spec and k not in ("cmd", "id"))
+    if unknown:
+        return f"unknown field(s) {', '.join(unknown)} for {cmd!r}"
+    for name, param in spec.items():
+        if name not in request:
+            if param.required:
+                return f"{cmd!r} needs {name!r}"
+            continue
+        value = request[name]
+        if (isinstance(value, bool) and bool not in param.types) or not isinstance(
+                value, param.types):
+            return f"{cmd!r}: {name!r} must be {_type_names(param.types)}"
+        if param.choices is not None and value not in param.choices:
+            choices = ", ".join(repr(c) for c in param.choices)
+            return f"{cmd!r}: {name!r} must be one of {choices}"
+    return ""
+
+
+# --- client --------------------------------------------------------------------------------
+
+
+class ControlClient:
+    """A client of the control socket that never hangs: every request has a deadline.
+
+    A DEALER socket; after a time-out it is replaced (with LINGER 0), so a request that
+    never reached the daemon cannot be delivered late.  For a CURVE server give its
+    ``server_public_key``; without ``client_keys`` an ephemeral key pair is used (which the
+    server will refuse unless it was authorised, useful for tests).
+    """
+
+    def __init__(self, endpoint: str, *, timeout_s: float = 2.0,
+                 server_public_key: bytes | None = None, client_keys: KeyPair | None = None,
+                 context: zmq.Context[Any] | None = None) -> None:
+        self.endpoint = check_endpoint(endpoint, bind=False)
+        if timeout_s <= 0:
+            raise ValueError(f"timeout_s must be positive, got {timeout_s}")
+        self.timeout_s = float(timeout_s)
+        self._server_key = server_public_key
+        if server_public_key is not None and client_keys is None:
+            public, secret = zmq.curve_keypair()
+            client_keys = KeyPair(public, secret)
+        self._client_keys = client_keys
+        self._own_context = context is None
+        self._context: zmq.Context[Any] | None = context or zmq.Context(io_threads=1)
+        self._sock: zmq.Socket[bytes] | None = None
+        self._ids = itertools.count(1)
+        self._packer = msgpack.Packer(use_bin_type=True)
+
+    def _socket(self) -> zmq.Socket[bytes]:
+        if self._sock is None:
+            if self._context is None:
+                raise RuntimeError("control client was closed")
+            sock = self._context.socket(zmq.DEALER)
+            sock.setsockopt(zmq.LINGER, 0)
+            if self._server_key is not None and self._client_keys is not None:
+                sock.setsockopt(zmq.CURVE_SERVERKEY, self._server_key)
+                sock.setsockopt(zmq.CURVE_PUBLICKEY, self._client_keys.public)
+                sock.setsockopt(zmq.CURVE_SECRETKEY, self._client_keys.secret)
+            try:
+                connect_socket(sock, self.endpoint)
+            except RobotdError:
+                sock.close(0)
+                raise
+            self._sock = sock
+        return self._sock
+
+    def request(self, message: Mapping[str, Any], *,
+                timeout_s: float | None = None) -> dict[str, Any]:
+        """Send one request map and return the reply map (``ok`` false is returned too)."""
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
+        request_id = next(self._ids)
+        try:
+            data = self._packer.pack({**message, "id": request_id})
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ControlError(f"request is not plain data: {exc}") from None
+        return self.request_raw([b"", data], request_id=request_id, timeout_s=timeout_s)
+
+    def request_raw(self, frames: list[bytes], *, request_id: object = None,
+                    timeout_s: float | None = None) -> dict[str, Any]:
+        """Send raw frames and wait for a reply (with ``request_id``, that request's reply)."""
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
+        sock = self._socket()
+        poller = zmq.Poller()
+        poller.register(sock, zmq.POLLIN | zmq.POLLOUT)
+        deadline_s = time.monotonic() + timeout_s
+        sent = False
+        while (left_s := deadline_s - time.monotonic()) > 0:
+            events = dict(poller.poll(max(1, int(left_s * 1000))))
+            if not sent and events.get(sock, 0) & zmq.POLLOUT:
+                sock.send_multipart(frames, zmq.NOBLOCK)
+                sent = True
+                poller.modify(sock, zmq.POLLIN)
+            elif sent and events.get(sock, 0) & zmq.POLLIN:
+                reply = _decode_reply(sock.recv_multipart(zmq.NOBLOCK), self.endpoint)
+                if request_id is None or reply.get("id") == request_id:
+                    return reply
+        self._reset()
+        raise ControlError(f"no reply from {self.endpoint} within {timeout_s:g} s (is the "
+                           "daemon running there, and is this client's CURVE key authorised?)")
+
+    def call(self, cmd: str, **fields: Any) -> dict[str, Any]:
+        """Run ``cmd`` and return its reply; a reply with ``ok`` false raises ControlError."""
+        reply = self.request({"cmd": cmd, **fields})
+        if not reply.get("ok"):
+            raise ControlError(f"{cmd}: {reply.get('error', 'failed')}")
+        return reply
+
+    def _reset(self) -> None:
+        if self._sock is not None:
+            self._sock.close(0)
+            self._sock = None
+
+    def close(self) -> None:
+        """Close the socket (and the context if this client made it).  Idempotent."""
+        self._reset()
+        if self._own_context and self._context is not None:
+            self._context.term()
+        self._context = None
+
+    def __enter__(self) -> ControlClient:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+def _decode_reply(frames: list[bytes], endpoint: str) -> dict[str, Any]:
+    body = frames[1:] if len(frames) > 1 and frames[0] == b"" else frames
+    try:
+        reply = msgpack.unpackb(body[-1], raw=False) if body else None
+    except Exception as exc:
+        raise ControlError(f"{endpoint} sent a reply that is not msgpack: {exc}") from None
+    if not isinstance(reply, dict):
+        raise ControlError(f"{endpoint} sent a reply that is not a map")
+    return reply
+
+
+def request(endpoint: str, message: Mapping[str, Any], timeout_s: float = 2.0, *,
+            server_public_key: bytes | None = None,
+            client_keys: KeyPair | None = None) -> dict[str, Any]:
+    """One request to the control socket at ``endpoint``; returns the reply map."""
+    with ControlClient(endpoint, timeout_s=timeout_s, server_public_key=server_public_key,
+                       client_keys=client_keys) as client:
+        return client.request(message)
