@@ -1,0 +1,485 @@
+"""The motor board link: one I/O thread owns the serial port, the devices read its state.
+
+The thread reads with a short timeout, parses frames, re-sends the wheel speeds every
+``keepalive_s`` (the board stops the motors when it hears nothing for its watchdog time),
+retries commands that were not acknowledged, and when the device vanishes, stops answering or
+the line turns to garbage, it reports a fault, stops the wheels, closes the port and reopens
+it with exponential backoff.  The tick never waits for any of this: :meth:`SerialLink.snapshot`
+hands it the latest state under a lock.
+
+Timing is real time (``time.monotonic``): a tty cannot run on simulated time.  Stamps handed
+to the daemon are on the daemon's clock.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import logging
+import os
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import serial
+
+from robotd.clock import Clock
+from robotd.errors import HalError
+from robotd.hal import protocol as p
+
+log = logging.getLogger("robotd.hal.serial")
+trace_log = logging.getLogger("robotd.hal.serial.trace")
+
+SerialFactory = Callable[[], Any]  # returns an open pyserial-like port
+
+
+@dataclass(frozen=True)
+class LinkTiming:
+    """The link's time constants (tests shorten them; the defaults suit the real board)."""
+
+    status_hz: float = 50.0  # stream rate asked of the board; 0: poll every keepalive
+    keepalive_s: float = 0.1  # wheel speeds are re-sent this often (board watchdog: 0.3 s)
+    ack_timeout_s: float = 0.05  # a command not acknowledged by then is sent again ...
+    retries: int = 3  # ... at most this many times
+    reply_timeout_s: float = 0.5  # silence (or unacknowledged commands) this long is a fault
+    backoff_min_s: float = 0.1  # first reconnect delay, doubled after each failure ...
+    backoff_max_s: float = 2.0  # ... up to this
+    healthy_reset_s: float = 5.0  # a link healthy this long starts its next backoff afresh
+    bad_frame_limit: int = 5  # this many bad frames ...
+    bad_frame_window_s: float = 1.0  # ... within this window reset the link
+    read_timeout_s: float = 0.01  # how long one read waits: bounds the command latency
+    open_wait_s: float = 1.0  # how long open() waits for the first status
+
+    def __post_init__(self) -> None:
+        if self.status_hz < 0 or self.keepalive_s <= 0 or self.reply_timeout_s <= 0:
+            raise ValueError("link timing constants must be positive")
+        if self.backoff_min_s <= 0 or self.backoff_max_s < self.backoff_min_s:
+            raise ValueError("need 0 < backoff_min_s <= backoff_max_s")
+
+
+@dataclass(frozen=True, slots=True)
+class BoardSnapshot:
+    """What the devices read: the latest status and the odometry integrated from it."""
+
+    connected: bool
+    status: p.Status | None
+    stamp_s: float  # daemon clock, when ``status`` arrived
+    left_mm: float  # cumulative since the link was first opened, across reconnects
+    right_mm: float
+    pong: p.Pong | None
+
+
+@dataclass
+class LinkStats:
+    """Counters for diagnostics and tests."""
+
+    frames_rx: int = 0
+    frames_tx: int = 0
+    bad_frames: int = 0
+    crc_errors: int = 0
+    retries: int = 0
+    nacks: int = 0
+    connects: int = 0
+    failures: int = 0
+    board_resets: int = 0
+
+
+@dataclass
+class _Pending:
+    seq: int
+    frame: bytes
+    deadline_s: float
+    since_s: float  # when the oldest unacknowledged command of this type was first sent
+    tries: int = 1
+
+
+@dataclass
+class _Targets:
+    wheels: tuple[int, int] = (0, 0)
+    wheels_dirty: bool = False
+    pantilt: tuple[int, int] | None = None
+    pantilt_dirty: bool = False
+
+
+class SerialLink:
+    """The shared connection to the motor board; opened by its first user, closed by its last."""
+
+    def __init__(self, port_url: str, *, baud: int, clock: Clock, timing: LinkTiming | None = None,
+                 trace: bool = False, serial_factory: SerialFactory | None = None) -> None:
+        self.port_url = port_url
+        self.baud = baud
+        self.timing = timing or LinkTiming()
+        self.trace = trace
+        self.stats = LinkStats()
+        self._clock = clock
+        self._factory = serial_factory or self._open_pyserial
+        self._lock = threading.Lock()
+        self._users = 0
+        self._stop = threading.Event()
+        self._first_status = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._port: Any = None
+        self._reader = p.FrameReader()
+        self._seq = 0
+        self._pending: dict[int, _Pending] = {}
+        self._targets = _Targets()
+        self._fault: str | None = "serial: not connected yet"
+        self._handshaken = False
+        self._rebase = True
+        self._ticks: tuple[int, int] = (0, 0)
+        self._uptime_ms = 0
+        self._snapshot = BoardSnapshot(False, None, clock.monotonic(), 0.0, 0.0, None)
+        self._last_rx_s = 0.0
+        self._connected_s = 0.0
+        self._next_keepalive_s = 0.0
+        self._backoff_s = self.timing.backoff_min_s
+        self._next_attempt_s = 0.0
+        self._bad_times: collections.deque[tuple[float, str]] = collections.deque()
+
+    # --- lifecycle (called by the devices) ------------------------------------------------
+
+    def acquire(self) -> None:
+        """Open the port (first user only); a port that cannot be opened raises HalError."""
+        with self._lock:
+            self._users += 1
+            if self._users > 1:
+                return
+        self._first_status.clear()
+        try:
+            self._connect(time.monotonic())
+        except (serial.SerialException, OSError, ValueError) as exc:
+            with self._lock:
+                self._users -= 1
+            raise HalError(f"cannot open serial port {self.port_url}: {_reason(exc)}") from exc
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="robotd-serial", daemon=True)
+        self._thread.start()
+        # Wait (briefly) for the first status so the first tick has data; a silent board is
+        # not an error here: it shows as a fault while the link keeps trying.
+        self._first_status.wait(self.timing.open_wait_s)
+
+    def release(self) -> None:
+        """Stop the wheels and close the port once the last user is gone."""
+        with self._lock:
+            self._users -= 1
+            if self._users > 0:
+                return
+            self._users = 0
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+    # --- tick side: never blocks ------------------------------------------------------------
+
+    @property
+    def fault(self) -> str | None:
+        """The link's current fault, or ``None`` when the board answers."""
+        with self._lock:
+            return self._fault
+
+    def snapshot(self) -> BoardSnapshot:
+        """The latest board state."""
+        with self._lock:
+            return self._snapshot
+
+    def set_wheels(self, left_mm_s: int, right_mm_s: int) -> None:
+        """Ask for wheel speeds; dropped (the wheels stay stopped) while the link is down."""
+        with self._lock:
+            if not self._handshaken:
+                return
+            if self._targets.wheels != (left_mm_s, right_mm_s):
+                self._targets.wheels = (left_mm_s, right_mm_s)
+                self._targets.wheels_dirty = True
+
+    def set_pantilt(self, pan_cdeg: int, tilt_cdeg: int) -> None:
+        """Ask for head angles; kept and re-sent after a reconnect."""
+        with self._lock:
+            if self._targets.pantilt != (pan_cdeg, tilt_cdeg):
+                self._targets.pantilt = (pan_cdeg, tilt_cdeg)
+                self._targets.pantilt_dirty = True
+
+    def wheel_target(self) -> tuple[int, int]:
+        """The wheel speeds the link is currently sending."""
+        with self._lock:
+            return self._targets.wheels
+
+    # --- the I/O thread ---------------------------------------------------------------------
+
+    def _open_pyserial(self) -> Any:
+        return serial.serial_for_url(self.port_url, baudrate=self.baud,
+                                     timeout=self.timing.read_timeout_s, write_timeout=0.2,
+                                     exclusive=True)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if self._port is None:
+                if now < self._next_attempt_s:
+                    self._stop.wait(min(self._next_attempt_s - now, 0.05))
+                    continue
+                try:
+                    self._connect(now)
+                except (serial.SerialException, OSError, ValueError) as exc:
+                    self._fail(f"serial: cannot open {self.port_url}: {_reason(exc)} "
+                               "(reconnecting)", now, stop_wheels=False)
+                continue
+            try:
+                self._service()
+            except (serial.SerialException, OSError) as exc:
+                log.debug("serial I/O error: %s", exc)
+                self._fail("serial: device lost (reconnecting)", time.monotonic(),
+                           stop_wheels=False)
+        self._shutdown()
+
+    def _connect(self, now: float) -> None:
+        port = self._factory()
+        self._port = port
+        try:
+            self._start_handshake(now)
+        except BaseException:
+            self._port = None
+            port.close()
+            raise
+
+    def _start_handshake(self, now: float) -> None:
+        with contextlib.suppress(serial.SerialException, OSError, AttributeError):
+            self._port.reset_input_buffer()  # stale bytes from before a reconnect
+        self._reader.reset()
+        self._pending.clear()
+        self._bad_times.clear()
+        self._last_rx_s = now
+        with self._lock:
+            self._handshaken = False
+            self._targets.wheels = (0, 0)
+        self._send(p.MsgType.PING, b"", now)
+
+    def _service(self) -> None:
+        port = self._port
+        data = port.read(port.in_waiting or 1)
+        now = time.monotonic()
+        if data:
+            for item in self._reader.feed(data):
+                if isinstance(item, p.BadFrame):
+                    self._bad_frame(item, now)
+                else:
+                    self._handle(item, now)
+                if self._port is None:
+                    return
+        self._check_timeouts(now)
+        if self._port is not None and self._handshaken:
+            self._send_due(now)
+
+    def _handle(self, frame: p.RawFrame, now: float) -> None:
+        self.stats.frames_rx += 1
+        self._last_rx_s = now
+        if self.trace:
+            trace_log.info("rx %s", p.describe(frame))
+        try:
+            if frame.msg_type in (p.MsgType.STATUS, p.MsgType.STATUS_STREAM):
+                self._on_status(p.Status.unpack(frame.payload), now)
+            elif frame.msg_type == p.MsgType.ACK:
+                ack = p.Ack.unpack(frame.payload)
+                self._acknowledged(ack.acked_type, frame.seq)
+                if ack.result != p.AckResult.OK:
+                    self.stats.nacks += 1
+                    log.warning("board refused %s: %s", _type_name(ack.acked_type),
+                                _result_name(ack.result))
+            elif frame.msg_type == p.MsgType.PONG:
+                self._on_pong(p.Pong.unpack(frame.payload), frame.seq, now)
+            else:
+                log.debug("ignoring frame of type 0x%02x", frame.msg_type)
+        except p.ProtocolError as exc:
+            self._bad_frame(p.BadFrame(f"payload: {exc}", len(frame.payload)), now)
+
+    def _acknowledged(self, msg_type: int, seq: int) -> bool:
+        pending = self._pending.get(msg_type)
+        if pending is not None and pending.seq == seq:
+            del self._pending[msg_type]
+            return True
+        return False
+
+    def _on_pong(self, pong: p.Pong, seq: int, now: float) -> None:
+        if not self._acknowledged(p.MsgType.PING, seq) or self._handshaken:
+            return
+        if pong.protocol_version != p.PROTOCOL_VERSION:
+            self._fail(f"serial: board speaks protocol v{pong.protocol_version}, expected "
+                       f"v{p.PROTOCOL_VERSION} (reconnecting)", now)
+            return
+        period_ms = 0 if self.timing.status_hz == 0 else round(1000 / self.timing.status_hz)
+        self._send(p.MsgType.SET_STREAM, p.SetStream(period_ms).pack(), now)
+        self._send(p.MsgType.SET_WHEELS, p.SetWheels(0, 0).pack(), now)
+        self._next_keepalive_s = now + self.timing.keepalive_s
+        if period_ms == 0:
+            self._send(p.MsgType.GET_STATUS, b"", now)
+        with self._lock:
+            self._handshaken = True
+            self._rebase = True
+            self._targets.wheels = (0, 0)
+            self._targets.wheels_dirty = False
+            self._targets.pantilt_dirty = self._targets.pantilt is not None
+            self._snapshot = _replace(self._snapshot, pong=pong)
+        self._connected_s = now
+        self.stats.connects += 1
+
+    def _on_status(self, status: p.Status, now: float) -> None:
+        left, right = status.left_ticks, status.right_ticks
+        with self._lock:
+            snap = self._snapshot
+            left_mm, right_mm = snap.left_mm, snap.right_mm
+            old = snap.status
+            restarted = old is not None and status.uptime_ms < self._uptime_ms
+            if restarted:
+                self.stats.board_resets += 1
+                log.warning("the motor board restarted (uptime went back)")
+            if (self._rebase or restarted or old is None
+                    or old.ticks_per_100mm != status.ticks_per_100mm):
+                self._rebase = False  # a new baseline: the board's counters restarted
+            else:
+                per_mm = status.ticks_per_mm
+                left_mm += p.int32_delta(left, self._ticks[0]) / per_mm
+                right_mm += p.int32_delta(right, self._ticks[1]) / per_mm
+            self._ticks = (left, right)
+            self._uptime_ms = status.uptime_ms
+            self._snapshot = BoardSnapshot(self._handshaken, status, self._clock.monotonic(),
+                                           left_mm, right_mm, snap.pong)
+            recovered = self._handshaken and self._fault is not None
+            if recovered:
+                self._fault = None
+        if recovered:
+            log.info("serial: link to %s is up", self.port_url)
+        self._first_status.set()
+
+    def _bad_frame(self, bad: p.BadFrame, now: float) -> None:
+        self.stats.bad_frames += 1
+        if bad.reason == "crc":
+            self.stats.crc_errors += 1
+        if self.trace:
+            trace_log.info("rx bad frame (%s, %d bytes)", bad.reason, bad.size)
+        window = self._bad_times
+        window.append((now, bad.reason))
+        while window and window[0][0] < now - self.timing.bad_frame_window_s:
+            window.popleft()
+        if len(window) >= self.timing.bad_frame_limit:
+            crc = sum(1 for _, reason in window if reason == "crc")
+            what = "CRC errors" if crc * 2 >= len(window) else "garbage on the line"
+            self._fail(f"serial: {what} (reconnecting)", now)
+
+    def _check_timeouts(self, now: float) -> None:
+        timing = self.timing
+        if now - self._last_rx_s > timing.reply_timeout_s:
+            self._fail(f"serial: no reply for {timing.reply_timeout_s:g} s (reconnecting)", now)
+            return
+        for msg_type, pending in list(self._pending.items()):
+            if now - pending.since_s > timing.reply_timeout_s:
+                self._fail(f"serial: {_type_name(msg_type)} not acknowledged for "
+                           f"{timing.reply_timeout_s:g} s (reconnecting)", now)
+                return
+            if now >= pending.deadline_s and pending.tries <= timing.retries:
+                pending.tries += 1
+                pending.deadline_s = now + timing.ack_timeout_s
+                self.stats.retries += 1
+                self._write(pending.frame)
+
+    def _send_due(self, now: float) -> None:
+        with self._lock:
+            targets = self._targets
+            wheels = targets.wheels if (targets.wheels_dirty or
+                                        now >= self._next_keepalive_s) else None
+            targets.wheels_dirty = False
+            pantilt = targets.pantilt if targets.pantilt_dirty else None
+            targets.pantilt_dirty = False
+        if wheels is not None:
+            self._send(p.MsgType.SET_WHEELS, p.SetWheels(*wheels).pack(), now)
+            if self.timing.status_hz == 0:
+                self._send(p.MsgType.GET_STATUS, b"", now)
+            self._next_keepalive_s = now + self.timing.keepalive_s
+        if pantilt is not None:
+            self._send(p.MsgType.SET_PANTILT, p.SetPanTilt(*pantilt).pack(), now)
+
+    def _send(self, msg_type: p.MsgType, payload: bytes, now: float) -> None:
+        self._seq = (self._seq + 1) & 0xFF
+        frame = p.encode_frame(msg_type, self._seq, payload)
+        if msg_type != p.MsgType.GET_STATUS:  # answered by a STATUS, not an ACK
+            old = self._pending.get(msg_type)
+            since = old.since_s if old is not None else now
+            self._pending[msg_type] = _Pending(self._seq, frame, now + self.timing.ack_timeout_s,
+                                               since)
+        if self.trace:
+            trace_log.info("tx %s", p.describe(p.RawFrame(msg_type, self._seq, payload)))
+        self._write(frame)
+
+    def _write(self, frame: bytes) -> None:
+        self._port.write(frame)
+        self.stats.frames_tx += 1
+
+    def _fail(self, reason: str, now: float, *, stop_wheels: bool = True) -> None:
+        """Report ``reason``, stop the wheels, drop the port and schedule a reconnect."""
+        self.stats.failures += 1
+        with self._lock:
+            changed = self._fault != reason
+            self._fault = reason
+            self._handshaken = False
+            self._targets.wheels = (0, 0)
+            self._snapshot = _replace(self._snapshot, connected=False)
+        if changed:
+            log.warning("%s", reason)
+        if self._port is not None:
+            if stop_wheels:
+                self._best_effort_stop()
+            with contextlib.suppress(serial.SerialException, OSError):
+                self._port.close()
+            self._port = None
+        if self._connected_s and now - self._connected_s >= self.timing.healthy_reset_s:
+            self._backoff_s = self.timing.backoff_min_s
+        self._connected_s = 0.0
+        self._next_attempt_s = now + self._backoff_s
+        self._backoff_s = min(self._backoff_s * 2, self.timing.backoff_max_s)
+
+    def _best_effort_stop(self) -> None:
+        # The board's watchdog stops the motors anyway; this only makes it sooner.
+        self._seq = (self._seq + 1) & 0xFF
+        with contextlib.suppress(serial.SerialException, OSError):
+            self._port.write(p.encode_frame(p.MsgType.SET_WHEELS, self._seq,
+                                            p.SetWheels(0, 0).pack()))
+
+    def _shutdown(self) -> None:
+        if self._port is not None:
+            self._best_effort_stop()
+            with contextlib.suppress(serial.SerialException, OSError):
+                self._port.close()
+            self._port = None
+        with self._lock:
+            self._handshaken = False
+            self._fault = "serial: closed"
+            self._snapshot = _replace(self._snapshot, connected=False)
+
+
+def _replace(snap: BoardSnapshot, **changes: Any) -> BoardSnapshot:
+    values = {name: getattr(snap, name) for name in BoardSnapshot.__slots__}
+    values.update(changes)
+    return BoardSnapshot(**values)
+
+
+def _reason(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and isinstance(exc.errno, int) and exc.errno > 0:
+        return os.strerror(exc.errno)  # pyserial nests the OSError's text in its own
+    text = str(exc)
+    # pyserial wraps OSError as "[Errno 2] could not open port X: [Errno 2] No such file ..."
+    return text.rsplit("] ", 1)[-1] if "] " in text else text
+
+
+def _type_name(msg_type: int) -> str:
+    try:
+        return p.MsgType(msg_type).name
+    except ValueError:
+        return f"type 0x{msg_type:02x}"
+
+
+def _result_name(result: int) -> str:
+    try:
+        return p.AckResult(result).name
+    except ValueError:
+        return f"result {result}"
