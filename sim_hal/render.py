@@ -1,0 +1,314 @@
+"""The simulated camera: BGR frames of the playground through a pinhole on the pan/tilt head.
+
+The geometry is :class:`robotd.hal.camera_model.PinholeCamera`, the very model the vision code
+uses to turn pixels back into bearings, so a box at a known pose lands on the pixel the vision
+code expects (to well within a pixel with the noise off; a test checks it).
+
+How a frame is made, all per polygon, nothing per pixel in Python:
+
+1. every vertex of the scene (:mod:`sim_hal.mesh`, plus the box's eight) goes into the camera
+   frame in one matrix product;
+2. polygons facing away are culled; the rest are clipped against the near plane and a guard
+   band around the image (so no projected coordinate can overflow), projected, and filled with
+   ``cv2.fillConvexPoly`` at 1/16 pixel precision in painter's order: ceiling colour, floor
+   layers, room walls, then the prisms (walls, box) ordered by lines that separate their
+   footprints (for two disjoint convex solids such a line exists among their edges, and the
+   one on the camera's side of it is drawn last), each with its decals after its face;
+3. each face's colour is its base colour times Lambertian shading under the episode's light,
+   times the light's slowly drifting brightness and colour cast (:mod:`sim_hal.lighting`);
+4. sensor noise is added from a bank of Gaussian noise drawn once per episode from the
+   episode's sensor seed, read at an offset that a hash of the frame's time picks: cheap, and
+   the same frame time always gets the same noise whatever was rendered before.
+
+The frame buffers and the noise bank are allocated once.  :meth:`Renderer.render` alternates
+between two buffers, so the previous frame stays intact while the next one is drawn.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from robotd.hal.camera_model import PinholeCamera
+from sim_hal.collide import square_corners
+from sim_hal.lighting import Lighting
+from sim_hal.mesh import BOX_BGR, CEILING_BGR, Face, Mesh, Prism, build_mesh, prism_faces
+from sim_hal.world import SceneState
+
+_SHIFT = 4  # fillConvexPoly's fractional bits: vertices at 1/16 pixel
+_SCALE = float(1 << _SHIFT)
+_NEAR_M = 0.01
+_MASK64 = (1 << 64) - 1
+
+Image = npt.NDArray[np.uint8]
+
+
+@dataclass(frozen=True, slots=True)
+class RenderParams:
+    """The sensor: noise level (digital numbers, std) and the noise bank's slack."""
+
+    noise_sigma: float = 3.0
+    bank_slack: float = 0.5  # extra bank length over one frame, as a fraction of a frame
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.noise_sigma <= 50:
+            raise ValueError(f"noise_sigma must be in [0, 50], got {self.noise_sigma}")
+        if not 0.05 <= self.bank_slack <= 4:
+            raise ValueError(f"bank_slack must be in [0.05, 4], got {self.bank_slack}")
+
+
+Vec3Rows = tuple[float, float, float]
+
+
+def camera_rotation(yaw_rad: float, pitch_rad: float) -> tuple[Vec3Rows, Vec3Rows, Vec3Rows]:
+    """Rows of the world-to-camera rotation: the camera's x (right), y (down), z (forward)."""
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    forward = (cp * cy, cp * sy, sp)
+    right = (sy, -cy, 0.0)
+    down = (forward[1] * right[2] - forward[2] * right[1],
+            forward[2] * right[0] - forward[0] * right[2],
+            forward[0] * right[1] - forward[1] * right[0])
+    return right, down, forward
+
+
+class Renderer:
+    """Renders :class:`~sim_hal.world.SceneState` views into BGR ``uint8`` frames."""
+
+    def __init__(self, camera: PinholeCamera | None = None,
+                 params: RenderParams | None = None) -> None:
+        self.camera = camera or PinholeCamera()
+        self.params = params or RenderParams()
+        w, h = self.camera.width_px, self.camera.height_px
+        self._buffers = (np.empty((h, w, 3), np.uint8), np.empty((h, w, 3), np.uint8))
+        self._next = 0
+        self._mesh: Mesh = build_mesh()
+        self._static_count = len(self._mesh.vertices)
+        self._vertices = np.zeros((self._static_count + 8, 3))
+        self._vertices[: self._static_count] = np.asarray(self._mesh.vertices, dtype=float)
+        box_footprint = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]  # replaced per frame
+        self._box = Prism("box", prism_faces(self._static_count, box_footprint, BOX_BGR),
+                          box_footprint)
+        self._frame_bytes = w * h * 3
+        self._bank_seed: int | None = None
+        self._bank_pos = np.zeros(0, np.uint8)
+        self._bank_neg = np.zeros(0, np.uint8)
+        self._shade_cache: tuple[Lighting | None, dict[int, float]] = (None, {})
+        f = self.camera.focal_px
+        # Guard band: projected coordinates stay within two image sizes of the image.
+        self._guard_x = (2.0 * w) / f
+        self._guard_y = (2.0 * h) / f
+
+    # --- geometry -------------------------------------------------------------------------
+
+    def to_camera(self, scene: SceneState, x_m: float, y_m: float,
+                  z_m: float) -> tuple[float, float, float]:
+        """A world point in the camera frame of ``scene`` (x right, y down, z forward)."""
+        rows = camera_rotation(scene.camera_yaw_rad, scene.camera_pitch_rad)
+        d = (x_m - scene.camera_x_m, y_m - scene.camera_y_m, z_m - scene.camera_z_m)
+        x, y, z = (r[0] * d[0] + r[1] * d[1] + r[2] * d[2] for r in rows)
+        return x, y, z
+
+    def project(self, scene: SceneState, x_m: float, y_m: float,
+                z_m: float) -> tuple[float, float] | None:
+        """Pixel (u, v) of a world point, or ``None`` behind the camera."""
+        return self.camera.project(*self.to_camera(scene, x_m, y_m, z_m))
+
+    def box_corners(self, scene: SceneState) -> list[tuple[float, float, float]]:
+        """The box's eight corners in world coordinates (bottom ring, then top ring)."""
+        half = scene.box_size_m / 2.0
+        footprint = square_corners(scene.box_x_m, scene.box_y_m,
+                                   math.cos(scene.box_heading_rad),
+                                   math.sin(scene.box_heading_rad), half)
+        return ([(x, y, 0.0) for x, y in footprint]
+                + [(x, y, scene.box_size_m) for x, y in footprint])
+
+    # --- rendering ------------------------------------------------------------------------
+
+    def render(self, scene: SceneState, out: Image | None = None) -> Image:
+        """Draw the scene; returns ``out`` or the next of the renderer's two buffers."""
+        if out is None:
+            out = self._buffers[self._next]
+            self._next ^= 1
+        elif out.shape != self._buffers[0].shape or out.dtype != np.uint8:
+            raise ValueError(f"out must be uint8 of shape {self._buffers[0].shape}")
+        gains = scene.lighting.gains_bgr(scene.time_s)
+        shades = self._shades(scene.lighting)
+        out[:] = _lit(CEILING_BGR, 1.0, gains)
+
+        corners = self.box_corners(scene)
+        self._vertices[self._static_count:] = corners
+        self._box.footprint = [(x, y) for x, y, _ in corners[:4]]
+        for face, (i, j) in zip(self._box.faces, ((0, 1), (1, 2), (2, 3), (3, 0)), strict=False):
+            (x0, y0), (x1, y1) = self._box.footprint[i], self._box.footprint[j]
+            length = math.hypot(x1 - x0, y1 - y0)
+            face.normal = ((y1 - y0) / length, -(x1 - x0) / length, 0.0)
+
+        rows = camera_rotation(scene.camera_yaw_rad, scene.camera_pitch_rad)
+        eye = (scene.camera_x_m, scene.camera_y_m, scene.camera_z_m)
+        cam = (self._vertices - np.asarray(eye)) @ np.asarray(rows).T
+        points: list[list[float]] = cam.tolist()
+        world: list[list[float]] = self._vertices.tolist()
+
+        mesh = self._mesh
+        for face in mesh.floor:
+            self._fill(out, face, points, _lit(face.colour, 1.0, gains))
+        for face in mesh.room:
+            self._fill(out, face, points, _lit(face.colour, shades[id(face)], gains))
+        for prism in self._draw_order([*mesh.prisms, self._box], eye):
+            for face in prism.faces:
+                p0 = world[face.vertices[0]]
+                n = face.normal
+                if ((eye[0] - p0[0]) * n[0] + (eye[1] - p0[1]) * n[1]
+                        + (eye[2] - p0[2]) * n[2]) <= 0.0:
+                    continue  # faces away from the camera
+                shade = shades.get(id(face))
+                if shade is None:
+                    shade = scene.lighting.shade(*n)
+                self._fill(out, face, points, _lit(face.colour, shade, gains))
+                for decal in face.decals:
+                    self._fill(out, decal, points, _lit(decal.colour, shade, gains))
+        self._add_noise(out, scene)
+        return out
+
+    def _fill(self, out: Image, face: Face, points: list[list[float]],
+              colour: tuple[float, float, float]) -> None:
+        poly = [points[i] for i in face.vertices]
+        gx, gy = self._guard_x, self._guard_y
+        if not all(p[2] > _NEAR_M and abs(p[0]) < gx * p[2] and abs(p[1]) < gy * p[2]
+                   for p in poly):
+            poly = _clip(poly, gx, gy)
+            if len(poly) < 3:
+                return
+        cam = self.camera
+        f, cx, cy = cam.focal_px * _SCALE, cam.cx * _SCALE, cam.cy * _SCALE
+        pixels = np.array([(cx + f * p[0] / p[2], cy + f * p[1] / p[2]) for p in poly])
+        cv2.fillConvexPoly(out, np.rint(pixels).astype(np.int32), colour, cv2.LINE_8, _SHIFT)
+
+    def _shades(self, lighting: Lighting) -> dict[int, float]:
+        """Shading of every static face under this episode's light, cached per episode."""
+        cached_for, shades = self._shade_cache
+        if cached_for is not lighting:
+            shades = {}
+            for face in self._mesh.room:
+                shades[id(face)] = lighting.shade(*face.normal)
+            for prism in self._mesh.prisms:
+                for face in prism.faces:
+                    shades[id(face)] = lighting.shade(*face.normal)
+            self._shade_cache = (lighting, shades)
+        return shades
+
+    @staticmethod
+    def _draw_order(prisms: list[Prism], eye: tuple[float, float, float]) -> list[Prism]:
+        """Far to near: each prism after every prism it may hide."""
+        n = len(prisms)
+        before: list[set[int]] = [set() for _ in range(n)]  # before[j]: drawn before j
+        for i in range(n):
+            for j in range(i + 1, n):
+                order = _separated_order(prisms[i].footprint, prisms[j].footprint, eye)
+                if order > 0:
+                    before[j].add(i)
+                elif order < 0:
+                    before[i].add(j)
+        drawn: list[Prism] = []
+        left = set(range(n))
+        while left:
+            ready = [k for k in left if not before[k] & left]
+            if not ready:  # no consistent order (cannot happen here): farthest first
+                ready = [max(left, key=lambda k: _distance2(prisms[k].footprint, eye))]
+            for k in sorted(ready, key=lambda k: -_distance2(prisms[k].footprint, eye)):
+                drawn.append(prisms[k])
+                left.discard(k)
+        return drawn
+
+    # --- sensor noise ---------------------------------------------------------------------
+
+    def _add_noise(self, out: Image, scene: SceneState) -> None:
+        sigma = self.params.noise_sigma
+        if sigma <= 0.0:
+            return
+        if self._bank_seed != scene.sensor_seed:
+            self._fill_bank(scene.sensor_seed, sigma)
+        n = self._frame_bytes
+        span = self._bank_pos.size - n
+        stamp = round(scene.time_s * 1000.0)
+        offset = _splitmix64((scene.sensor_seed + stamp * 0x9E3779B97F4A7C15) & _MASK64) % span
+        shape = out.shape
+        cv2.add(out, self._bank_pos[offset:offset + n].reshape(shape), dst=out)
+        cv2.subtract(out, self._bank_neg[offset:offset + n].reshape(shape), dst=out)
+
+    def _fill_bank(self, seed: int, sigma: float) -> None:
+        size = int(self._frame_bytes * (1.0 + self.params.bank_slack)) + 1
+        noise = np.rint(np.random.default_rng(seed).normal(0.0, sigma, size))
+        np.clip(noise, -255, 255, out=noise)
+        if self._bank_pos.size != size:
+            self._bank_pos = np.empty(size, np.uint8)
+            self._bank_neg = np.empty(size, np.uint8)
+        np.copyto(self._bank_pos, np.maximum(noise, 0.0), casting="unsafe")
+        np.copyto(self._bank_neg, np.maximum(-noise, 0.0), casting="unsafe")
+        self._bank_seed = seed
+
+
+def _lit(base: tuple[float, float, float], shade: float,
+         gains: tuple[float, float, float]) -> tuple[float, float, float]:
+    return (min(base[0] * shade * gains[0], 255.0), min(base[1] * shade * gains[1], 255.0),
+            min(base[2] * shade * gains[2], 255.0))
+
+
+def _clip(poly: list[list[float]], gx: float, gy: float) -> list[list[float]]:
+    """Sutherland-Hodgman against the near plane and the four guard-band planes."""
+    planes = ((0.0, 0.0, 1.0, -_NEAR_M), (-1.0, 0.0, gx, 0.0), (1.0, 0.0, gx, 0.0),
+              (0.0, -1.0, gy, 0.0), (0.0, 1.0, gy, 0.0))
+    for a, b, c, d in planes:  # keep a x + b y + c z + d >= 0
+        if len(poly) < 3:
+            return poly
+        kept: list[list[float]] = []
+        prev = poly[-1]
+        prev_s = a * prev[0] + b * prev[1] + c * prev[2] + d
+        for cur in poly:
+            cur_s = a * cur[0] + b * cur[1] + c * cur[2] + d
+            if (cur_s >= 0.0) != (prev_s >= 0.0):
+                t = prev_s / (prev_s - cur_s)
+                kept.append([prev[k] + t * (cur[k] - prev[k]) for k in range(3)])
+            if cur_s >= 0.0:
+                kept.append(cur)
+            prev, prev_s = cur, cur_s
+        poly = kept
+    return poly
+
+
+def _separated_order(a: list[tuple[float, float]], b: list[tuple[float, float]],
+                     eye: tuple[float, float, float]) -> int:
+    """+1: draw ``a`` before ``b``; -1: ``b`` before ``a``; 0: no separating edge found."""
+    for poly in (a, b):
+        n = len(poly)
+        for i in range(n):
+            (x0, y0), (x1, y1) = poly[i], poly[(i + 1) % n]
+            nx, ny = y1 - y0, x0 - x1
+            a_lo = min(x * nx + y * ny for x, y in a)
+            a_hi = max(x * nx + y * ny for x, y in a)
+            b_lo = min(x * nx + y * ny for x, y in b)
+            b_hi = max(x * nx + y * ny for x, y in b)
+            eye_s = eye[0] * nx + eye[1] * ny
+            if a_hi <= b_lo + 1e-9:  # a below the line, b above it
+                return 1 if eye_s >= (a_hi + b_lo) / 2.0 else -1
+            if b_hi <= a_lo + 1e-9:
+                return -1 if eye_s >= (b_hi + a_lo) / 2.0 else 1
+    return 0
+
+
+def _distance2(footprint: list[tuple[float, float]], eye: tuple[float, float, float]) -> float:
+    x = sum(p[0] for p in footprint) / len(footprint)
+    y = sum(p[1] for p in footprint) / len(footprint)
+    return (x - eye[0]) ** 2 + (y - eye[1]) ** 2
+
+
+def _splitmix64(value: int) -> int:
+    value = (value + 0x9E3779B97F4A7C15) & _MASK64
+    value = ((value ^ (value >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
+    value = ((value ^ (value >> 27)) * 0x94D049BB133111EB) & _MASK64
+    return value ^ (value >> 31)
