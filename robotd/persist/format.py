@@ -1,0 +1,305 @@
+r"""The tables file: a fixed binary header, a msgpack meta map, a msgpack body map.
+
+Byte layout (all integers little-endian, docs/tables.md is the reference)::
+
+    offset size  field
+         0    8  magic b"\x89RBT\r\n\x1a\n"
+         8    2  u16 format version
+        10    2  u16 header size in bytes (100 in version 1; later versions append fields)
+        12    4  u32 flags (0; a set bit is a feature this reader does not know)
+        16    8  u64 generation (+1 per save)
+        24    8  f64 created (Unix time, s)
+        32    8  f64 saved (Unix time, s)
+        40    8  u64 meta length
+        48    8  u64 body length
+        56    4  u32 CRC-32 of meta
+        60    4  u32 CRC-32 of body
+        64   32  SHA-256 of the signature's canonical JSON
+        96    4  u32 CRC-32 of the header bytes before it (always the header's last 4 bytes)
+
+then the meta map (robot id, signature, learner kinds and parameters, history), then the body
+map (``tables`` and ``plan``), and nothing after.  No value is trusted before it is checked:
+lengths against the file size before anything is sliced, checksums before msgpack sees a byte.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+import zlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgpack
+
+from robotd._version import __version__
+from robotd.errors import TableError
+from robotd.persist.errors import CorruptTableError, IncompatibleTableError
+from robotd.persist.migrations import MIGRATIONS, Document, Migrations
+from robotd.persist.plain import check_plain, describe
+from robotd.persist.schema import check_learner_state, check_plan
+from robotd.persist.signature import DIGEST_BYTES, signature_digest
+
+MAGIC = b"\x89RBT\r\n\x1a\n"
+_PREFIX = struct.Struct("<8sHH")
+_HEADER = struct.Struct(f"<8sHHIQddQQII{DIGEST_BYTES}sI")
+HEADER_BYTES = _HEADER.size  # 100 in version 1
+# Later versions may append header fields; a header beyond this is damage, not a feature.
+MAX_HEADER_BYTES = 4096
+# A robot's tables are around a megabyte; anything near this limit is not a tables file, and
+# refusing it keeps a damaged length from making the loader read gigabytes.
+MAX_FILE_BYTES = 256 * 1024 * 1024
+MAX_ROBOT_ID_CHARS = 256
+MAX_HISTORY = 32
+
+
+@dataclass(frozen=True)
+class TableSet:
+    """What one robot learned, as plain data: the part of a file a robot loads.
+
+    ``tables`` maps a learner name to its ``state_dict()``; ``plan`` is the DBM trees;
+    ``signature`` describes the state and action spaces; ``history`` lists where the tables
+    came from (imports and merges), newest last.
+    """
+
+    tables: Mapping[str, Mapping[str, Any]]
+    plan: Mapping[str, Any]
+    signature: Mapping[str, Any]
+    robot_id: str = ""
+    history: list[dict[str, Any]] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Header:
+    """The fixed fields at the start of a file."""
+
+    format_version: int
+    header_bytes: int
+    flags: int
+    generation: int
+    created_s: float
+    saved_s: float
+    meta_bytes: int
+    body_bytes: int
+    meta_crc32: int
+    body_crc32: int
+    signature_digest: bytes
+
+
+@dataclass(frozen=True)
+class TableFile:
+    """A decoded file: its header, its contents, and where it came from."""
+
+    header: Header
+    tables: TableSet
+    source: str
+    file_bytes: int
+    migrated_from: int | None = None  # the file's own version when it was migrated on load
+
+
+# --- writing ---------------------------------------------------------------------------------
+
+
+def _default(value: Any) -> Any:
+    # numpy scalars and arrays (duck-typed: persist does not import numpy) become plain.
+    tolist = getattr(value, "tolist", None)
+    if callable(tolist):
+        return tolist()
+    raise TypeError(f"cannot store a value of type {type(value).__name__}")
+
+
+def _pack(value: Any, what: str) -> bytes:
+    try:
+        packed: bytes = msgpack.packb(value, use_bin_type=True, default=_default)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise TableError(f"cannot encode the {what}: {exc}") from None
+    return packed
+
+
+def _meta_of(tables: TableSet) -> dict[str, Any]:
+    learners = {
+        name: {"kind": state.get("kind"), "n_actions": state.get("n_actions"),
+               "params": state.get("params", {})}
+        for name, state in tables.tables.items()
+    }
+    return {"robot": tables.robot_id, "signature": tables.signature, "learners": learners,
+            "history": list(tables.history)[-MAX_HISTORY:], "writer": f"robotd {__version__}"}
+
+
+def encode(tables: TableSet, *, generation: int, created_s: float, saved_s: float) -> bytes:
+    """The bytes of a file holding ``tables`` (checked exactly as :func:`decode` checks)."""
+    if not 0 <= generation < 2**64:
+        raise TableError(f"generation {generation} out of range")
+    if not (math.isfinite(created_s) and math.isfinite(saved_s)):
+        raise TableError("the created and saved times must be finite")
+    meta = _pack(_meta_of(tables), "meta")
+    body = _pack({"tables": tables.tables, "plan": tables.plan}, "tables")
+    # Re-read what was packed: it is what a loader will see (tuples as lists, numpy as plain).
+    _check_contents(_unpack(meta, "meta", "<tables being saved>"),
+                    _unpack(body, "body", "<tables being saved>"), "<tables being saved>")
+    header = _header_bytes(generation=generation, created_s=created_s, saved_s=saved_s,
+                           meta=meta, body=body, digest=signature_digest(tables.signature))
+    data = header + meta + body
+    if len(data) > MAX_FILE_BYTES:
+        raise TableError(f"the tables encode to {len(data)} bytes, more than a tables file "
+                         f"may hold ({MAX_FILE_BYTES})")
+    return data
+
+
+def _header_bytes(*, generation: int, created_s: float, saved_s: float, meta: bytes,
+                  body: bytes, digest: bytes, version: int = MIGRATIONS.current_version,
+                  flags: int = 0) -> bytes:
+    fields = _HEADER.pack(MAGIC, version, HEADER_BYTES, flags, generation, created_s, saved_s,
+                          len(meta), len(body), zlib.crc32(meta), zlib.crc32(body), digest, 0)
+    return fields[:-4] + struct.pack("<I", zlib.crc32(fields[:-4]))
+
+
+# --- reading ---------------------------------------------------------------------------------
+
+
+def read_header(data: bytes, source: str,
+                migrations: Migrations = MIGRATIONS) -> Header:
+    """Check the header, the lengths and both checksums of a whole file; msgpack not involved.
+
+    Raises :class:`CorruptTableError` for damage and :class:`IncompatibleTableError` for a
+    format version this robotd cannot read.
+    """
+    size = len(data)
+    if size == 0:
+        raise CorruptTableError(f"{source}: empty file (0 bytes)")
+    if data[: len(MAGIC)] != MAGIC[: min(size, len(MAGIC))]:
+        raise CorruptTableError(f"{source}: not a robotd tables file (wrong magic number "
+                                f"{bytes(data[:8])!r})")
+    if size < _PREFIX.size:
+        raise CorruptTableError(f"{source}: truncated: {size} bytes, shorter than a header")
+    _, version, header_bytes = _PREFIX.unpack_from(data)
+    if not HEADER_BYTES <= header_bytes <= MAX_HEADER_BYTES:
+        raise CorruptTableError(f"{source}: damaged header: header size {header_bytes} "
+                                f"(expected {HEADER_BYTES} to {MAX_HEADER_BYTES})")
+    if size < header_bytes:
+        raise CorruptTableError(f"{source}: truncated: {size} bytes, shorter than its "
+                                f"{header_bytes}-byte header")
+    stored_crc = struct.unpack_from("<I", data, header_bytes - 4)[0]
+    if zlib.crc32(data[: header_bytes - 4]) != stored_crc:
+        raise CorruptTableError(f"{source}: damaged header (header checksum mismatch)")
+    if version > migrations.current_version:
+        raise IncompatibleTableError(
+            f"{source}: format version {version} is newer than this robotd reads (up to "
+            f"{migrations.current_version}); upgrade robotd to use these tables")
+    if version < 1:
+        raise CorruptTableError(f"{source}: damaged header: format version {version}")
+    # Every version begins with the version-1 fields (later ones only append).
+    (_, _, _, flags, generation, created_s, saved_s, meta_bytes, body_bytes, meta_crc,
+     body_crc, digest, _) = _HEADER.unpack_from(data)
+    if flags:
+        raise IncompatibleTableError(f"{source}: uses format features this robotd does not "
+                                     f"know (flags {flags:#x}); upgrade robotd")
+    expected = header_bytes + meta_bytes + body_bytes  # Python ints: no overflow
+    if expected > size:
+        raise CorruptTableError(f"{source}: truncated: the header announces {expected} bytes, "
+                                f"the file has {size}")
+    if expected < size:
+        raise CorruptTableError(f"{source}: {size - expected} unexpected bytes after the end "
+                                f"of the tables ({expected} bytes announced)")
+    if not (math.isfinite(created_s) and math.isfinite(saved_s)):
+        raise CorruptTableError(f"{source}: damaged header: times are not finite")
+    if zlib.crc32(data[header_bytes: header_bytes + meta_bytes]) != meta_crc:
+        raise CorruptTableError(f"{source}: damaged meta data (checksum mismatch)")
+    if zlib.crc32(data[header_bytes + meta_bytes:]) != body_crc:
+        raise CorruptTableError(f"{source}: damaged tables (body checksum mismatch)")
+    return Header(format_version=version, header_bytes=header_bytes, flags=flags,
+                  generation=generation, created_s=created_s, saved_s=saved_s,
+                  meta_bytes=meta_bytes, body_bytes=body_bytes, meta_crc32=meta_crc,
+                  body_crc32=body_crc, signature_digest=bytes(digest))
+
+
+def _unpack(data: bytes, what: str, source: str) -> Any:
+    try:
+        # The limits default to the buffer's size (msgpack >= 1.0), so a length inside the
+        # data can never make msgpack allocate more than the file holds.
+        return msgpack.unpackb(data, raw=False, strict_map_key=True, use_list=True)
+    except Exception as exc:  # msgpack raises many types (ExtraData, StackError, ValueError..)
+        raise CorruptTableError(f"{source}: {what} is not valid msgpack "
+                                f"({type(exc).__name__}: {exc})") from None
+
+
+def _check_contents(meta: Any, body: Any, source: str) -> None:
+    for value, what in ((meta, "meta"), (body, "body")):
+        if not isinstance(value, dict):
+            raise CorruptTableError(f"{source}: the {what} must be a map, "
+                                    f"not {type(value).__name__}")
+        check_plain(value, f"{source}: {what}")
+    for key, kind in (("robot", str), ("signature", dict), ("learners", dict),
+                      ("history", list)):
+        if not isinstance(meta.get(key), kind):
+            raise CorruptTableError(f"{source}: meta.{key} is missing or not a "
+                                    f"{kind.__name__}")
+    if len(meta["robot"]) > MAX_ROBOT_ID_CHARS:
+        raise CorruptTableError(f"{source}: meta.robot is longer than {MAX_ROBOT_ID_CHARS}")
+    if not all(isinstance(item, dict) for item in meta["history"]):
+        raise CorruptTableError(f"{source}: meta.history holds a value that is not a map")
+    tables, plan = body.get("tables"), body.get("plan")
+    if not isinstance(tables, dict):
+        raise CorruptTableError(f"{source}: body.tables is missing or not a map")
+    for name, state in tables.items():
+        check_learner_state(state, f"{source}: tables.{name}")
+    check_plan(plan, f"{source}: plan")
+
+
+def decode(data: bytes, source: str, migrations: Migrations = MIGRATIONS) -> TableFile:
+    """Decode a whole file; ``source`` (usually the path) starts every error message.
+
+    Raises :class:`~robotd.errors.TableError` (never anything else) for any input.
+    """
+    header = read_header(data, source, migrations)
+    meta_end = header.header_bytes + header.meta_bytes
+    meta = _unpack(data[header.header_bytes: meta_end], "meta", source)
+    body = _unpack(data[meta_end:], "body", source)
+    _check_contents(meta, body, source)
+    if signature_digest(meta["signature"]) != header.signature_digest:
+        raise CorruptTableError(f"{source}: the signature does not match its digest")
+    migrated_from = None
+    if header.format_version < migrations.current_version:
+        document: Document = migrations.upgrade({"meta": meta, "body": body},
+                                                header.format_version, source)
+        meta, body = document.get("meta"), document.get("body")
+        _check_contents(meta, body, f"{source} (migrated)")
+        migrated_from = header.format_version
+    tables = TableSet(tables=body["tables"], plan=body["plan"], signature=meta["signature"],
+                      robot_id=meta["robot"], history=meta["history"])
+    return TableFile(header=header, tables=tables, source=source, file_bytes=len(data),
+                     migrated_from=migrated_from)
+
+
+def read_bytes(path: str | os.PathLike[str]) -> bytes:
+    """The bytes of a file, refusing anything larger than a tables file may be."""
+    try:
+        with open(path, "rb") as stream:
+            size = os.fstat(stream.fileno()).st_size
+            if size > MAX_FILE_BYTES:
+                raise CorruptTableError(f"{os.fspath(path)}: {size} bytes, larger than any "
+                                        f"tables file (limit {MAX_FILE_BYTES})")
+            data = stream.read(MAX_FILE_BYTES + 1)
+    except IsADirectoryError:
+        raise TableError(f"{os.fspath(path)}: is a directory, not a tables file") from None
+    except OSError as exc:
+        raise TableError(f"{os.fspath(path)}: cannot read: {exc.strerror or exc}") from None
+    if len(data) > MAX_FILE_BYTES:  # it grew while we read it
+        raise CorruptTableError(f"{os.fspath(path)}: larger than any tables file")
+    return data
+
+
+def read_file(path: str | os.PathLike[str], migrations: Migrations = MIGRATIONS) -> TableFile:
+    """Read and decode the tables file at ``path``."""
+    return decode(read_bytes(path), os.fspath(path), migrations)
+
+
+def summary_of_signature(signature: Mapping[str, Any]) -> str:
+    """One line naming a signature's top-level keys and their sizes, for messages."""
+    parts = []
+    for key, value in signature.items():
+        size = len(value) if isinstance(value, list | dict) else None
+        parts.append(f"{key}={size} items" if size is not None else f"{key}={describe(value)}")
+    return ", ".join(parts)

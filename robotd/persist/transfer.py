@@ -1,0 +1,120 @@
+"""Moving tables between robots: export a consistent copy, import by replacing or merging.
+
+As PX4 separates ``param load`` (replace everything) from ``param import`` (take the other
+values into the current set), an import here either replaces this robot's tables (the
+replaced file stays as the previous generation) or merges the file into them by visit counts
+(:mod:`robotd.persist.merge`).  Either way the file must be intact, of a format this robotd
+reads, and learned in the same state and action spaces as the tables already here.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+from robotd.errors import TableError
+from robotd.persist.format import TableFile, TableSet, read_file
+from robotd.persist.fsutil import publish
+from robotd.persist.merge import MergeReport, merge_tables
+from robotd.persist.signature import check_signature
+from robotd.persist.store import SaveResult, TableStore
+
+ImportMode = Literal["replace", "merge"]
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """What an export copied."""
+
+    file: TableFile
+    output: str
+    from_backup: bool  # the current file was damaged; the previous generation was exported
+
+
+def export_tables(state_dir: str | os.PathLike[str], output: str) -> ExportResult:
+    """Copy the newest intact tables of ``state_dir`` to ``output`` (``-``: standard output).
+
+    Works while the daemon runs: it reads without locking or moving anything, and a file
+    opened at any moment is one whole generation.  The copy is written atomically.
+    """
+    store = TableStore(state_dir)
+    if not store.state_dir.is_dir():
+        raise TableError(f"{store.state_dir}: no such state directory")
+    loaded, data, from_backup = store.read_current()  # the very bytes that were verified
+    if output == "-":
+        sys.stdout.buffer.write(data)
+        sys.stdout.buffer.flush()
+    else:
+        target = Path(output)
+        if target.is_dir():
+            raise TableError(f"{output}: is a directory; give a file name")
+        try:
+            publish(data, target, mode=0o644)
+        except OSError as exc:
+            raise TableError(f"{output}: cannot write: {exc.strerror or exc}") from None
+    return ExportResult(file=loaded, output=output, from_backup=from_backup)
+
+
+def _refuse_second_merge(current: TableFile, incoming: TableFile,
+                         path: str | os.PathLike[str]) -> None:
+    # Merging the same experience twice would count every one of its visits twice.
+    for entry in current.tables.history:
+        if (entry.get("op") == "merge" and entry.get("robot") == incoming.tables.robot_id
+                and entry.get("generation") == incoming.header.generation
+                and entry.get("saved_s") == incoming.header.saved_s):
+            raise TableError(f"{os.fspath(path)}: generation {incoming.header.generation} of "
+                             f"robot {incoming.tables.robot_id!r} is already merged into "
+                             f"{current.source}; merging it again would count its "
+                             "experience twice")
+
+
+@dataclass(frozen=True)
+class ImportResult:
+    """What an import did."""
+
+    saved: SaveResult
+    mode: ImportMode
+    replaced_generation: int | None  # the generation kept as the backup, if there was one
+    merge: MergeReport | None
+
+
+def import_tables(path: str | os.PathLike[str], state_dir: str | os.PathLike[str],
+                  mode: ImportMode, robot_id: str) -> ImportResult:
+    """Take the tables in ``path`` into ``state_dir`` (see the module doc).
+
+    ``robot_id`` is the robot the state directory belongs to; the file's own robot is kept
+    in the history.  Refused while a daemon holds the state directory: its next save would
+    silently overwrite what was imported.
+    """
+    incoming = read_file(path)
+    with TableStore(state_dir) as store:
+        store.lock()
+        store.check_writable()
+        current = store.load().file
+        if current is not None:
+            check_signature(current.tables.signature, incoming.tables.signature,
+                            os.fspath(path))
+        entry = {"op": mode, "robot": incoming.tables.robot_id,
+                 "generation": incoming.header.generation,
+                 "saved_s": incoming.header.saved_s, "at_s": time.time(),
+                 "file": os.path.basename(os.fspath(path))}
+        history = [*(current.tables.history if current else []), entry]
+        if mode == "merge" and current is not None:
+            _refuse_second_merge(current, incoming, path)
+        report = None
+        if mode == "merge" and current is not None:
+            merged, report = merge_tables(current.tables, incoming.tables)
+            result = TableSet(tables=merged.tables, plan=merged.plan,
+                              signature=merged.signature, robot_id=robot_id, history=history)
+        else:
+            result = TableSet(tables=incoming.tables.tables, plan=incoming.tables.plan,
+                              signature=incoming.tables.signature, robot_id=robot_id,
+                              history=history)
+        saved = store.save(result)
+    return ImportResult(saved=saved, mode=mode, merge=report,
+                        replaced_generation=None if current is None
+                        else current.header.generation)
