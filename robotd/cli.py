@@ -92,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     record.add_argument("endpoints", nargs="*", metavar="ENDPOINT")
     record.add_argument("--count", type=int, metavar="N", help="stop after N messages")
     record.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    record.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     record.set_defaults(handler=_handler("robotd.watch:cmd_record"))
 
     replay = sub.add_parser("replay", help="print or re-publish a telemetry recording")
