@@ -145,6 +145,7 @@ class FirmwareConfig:
     pan_range_cdeg: tuple[int, int] = (-9000, 9000)
     tilt_range_cdeg: tuple[int, int] = (-4500, 2000)
     low_battery_mv: int = 6200
+    protocol_version: int = p.PROTOCOL_VERSION  # another value emulates an older/newer board
 
 
 class Firmware:
@@ -227,7 +228,7 @@ class Firmware:
         try:
             if kind == p.MsgType.PING:
                 return self._frame(p.MsgType.PONG, frame.seq, p.Pong(
-                    p.PROTOCOL_VERSION, self.config.firmware_version,
+                    self.config.protocol_version, self.config.firmware_version,
                     round(self.config.watchdog_s * 1000)).pack())
             if kind == p.MsgType.GET_STATUS:
                 return self._frame(p.MsgType.STATUS, frame.seq, self.status(now_s).pack())

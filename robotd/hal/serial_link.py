@@ -132,6 +132,8 @@ class SerialLink:
         self._uptime_ms = 0
         self._snapshot = BoardSnapshot(False, None, clock.monotonic(), 0.0, 0.0, None)
         self._last_rx_s = 0.0
+        self._last_status_s = 0.0
+        self._next_stream_fix_s = 0.0
         self._connected_s = 0.0
         self._next_keepalive_s = 0.0
         self._backoff_s = self.timing.backoff_min_s
@@ -308,7 +310,7 @@ class SerialLink:
             self._fail(f"serial: board speaks protocol v{pong.protocol_version}, expected "
                        f"v{p.PROTOCOL_VERSION} (reconnecting)", now)
             return
-        period_ms = 0 if self.timing.status_hz == 0 else round(1000 / self.timing.status_hz)
+        period_ms = self._period_ms()
         self._send(p.MsgType.SET_STREAM, p.SetStream(period_ms).pack(), now)
         self._send(p.MsgType.SET_WHEELS, p.SetWheels(0, 0).pack(), now)
         self._next_keepalive_s = now + self.timing.keepalive_s
@@ -322,9 +324,14 @@ class SerialLink:
             self._targets.pantilt_dirty = self._targets.pantilt is not None
             self._snapshot = _replace(self._snapshot, pong=pong)
         self._connected_s = now
+        self._last_status_s = now
         self.stats.connects += 1
 
+    def _period_ms(self) -> int:
+        return 0 if self.timing.status_hz == 0 else round(1000 / self.timing.status_hz)
+
     def _on_status(self, status: p.Status, now: float) -> None:
+        self._last_status_s = now
         left, right = status.left_ticks, status.right_ticks
         with self._lock:
             snap = self._snapshot
@@ -372,6 +379,18 @@ class SerialLink:
         if now - self._last_rx_s > timing.reply_timeout_s:
             self._fail(f"serial: no reply for {timing.reply_timeout_s:g} s (reconnecting)", now)
             return
+        if self._handshaken:
+            status_age_s = now - self._last_status_s
+            if status_age_s > timing.reply_timeout_s:
+                self._fail(f"serial: no status for {timing.reply_timeout_s:g} s "
+                           "(reconnecting)", now)
+                return
+            if (timing.status_hz > 0 and status_age_s > 3.0 / timing.status_hz
+                    and now >= self._next_stream_fix_s):
+                # The board answers but does not stream: it restarted (its stream is off
+                # after a reset).  Asking again is cheaper than a reconnect.
+                self._next_stream_fix_s = now + timing.keepalive_s
+                self._send(p.MsgType.SET_STREAM, p.SetStream(self._period_ms()).pack(), now)
         for msg_type, pending in list(self._pending.items()):
             if now - pending.since_s > timing.reply_timeout_s:
                 self._fail(f"serial: {_type_name(msg_type)} not acknowledged for "

@@ -1,0 +1,130 @@
+"""The faults the serial backend survives, each through the emulator on a real pty.
+
+On each: the wheels are commanded to stop (by the board's own watchdog and by the backend),
+the HAL keeps answering, the devices' ``fault`` says what is wrong, the link reconnects with
+backoff, and it recovers with fresh data.
+"""
+
+from __future__ import annotations
+
+import os
+
+from robotd.hal.serial_board import SerialDrive
+
+
+def _drive_forward(hal, board, wait_for) -> SerialDrive:
+    drive = hal.drive
+    assert isinstance(drive, SerialDrive)
+    assert wait_for(lambda: hal.faults() == {})
+    drive.set_wheel_speeds(150.0, 150.0)
+    assert wait_for(lambda: board.firmware.wheel_command == (150, 150))
+    return drive
+
+
+def _assert_stopped_and_answering(hal, board, drive, wait_for, fault_text: str) -> None:
+    assert wait_for(lambda: drive.fault is not None and fault_text in drive.fault), drive.fault
+    # The backend stops commanding the wheels, and a command during the fault is dropped.
+    assert drive.link.wheel_target() == (0, 0)
+    drive.set_wheel_speeds(200.0, 200.0)
+    assert drive.link.wheel_target() == (0, 0)
+    # The board's own watchdog has stopped the motors (no wheel command for 0.3 s).
+    assert wait_for(lambda: board.firmware.wheel_command == (0, 0))
+    # The HAL keeps answering with the last known values; every device reports the fault.
+    drive.odometry()
+    hal.pantilt.angles()
+    hal.power.status()
+    faults = hal.faults()
+    assert set(faults) >= {"drive", "pantilt", "power"}
+    assert faults["drive"].startswith("serial: ") and faults["drive"].endswith("(reconnecting)")
+
+
+def _assert_recovers(hal, board, drive, wait_for, connects_before: int) -> None:
+    assert wait_for(lambda: drive.fault is None, 4.0), drive.fault
+    assert drive.link.stats.connects > connects_before
+    before = drive.odometry()
+    drive.set_wheel_speeds(100.0, 100.0)
+    assert wait_for(lambda: board.firmware.wheel_command == (100, 100))
+    assert wait_for(lambda: drive.odometry().left_mm > before.left_mm + 5)
+    assert drive.odometry().stamp_s > before.stamp_s
+
+
+def test_a_healthy_link_drives_reads_odometry_head_and_battery(linked, wait_for) -> None:
+    hal, board, plant = linked
+    drive = _drive_forward(hal, board, wait_for)
+    assert wait_for(lambda: drive.odometry().left_mm > 30)
+    hal.pantilt.set_angles(45.0, -10.0)
+    assert wait_for(lambda: hal.pantilt.angles() == (45.0, -10.0))
+    status = hal.power.status()
+    assert abs(status.voltage_v - plant.voltage_v) < 0.01 and not status.charging
+    odo = drive.odometry()
+    assert abs(odo.left_mm - plant.distance_mm[0]) < 5  # the stream is at most 20 ms old
+    # The keepalive keeps the board's watchdog fed while the speed does not change.
+    assert wait_for(lambda: drive.link.stats.frames_tx > 12, 1.0)
+    assert not board.firmware.watchdog_tripped
+    assert drive.link.stats.bad_frames == 0
+
+
+def test_the_device_vanishing_and_coming_back(linked, wait_for) -> None:
+    hal, board, _ = linked
+    drive = _drive_forward(hal, board, wait_for)
+    connects = drive.link.stats.connects
+    board.vanish()
+    assert not os.path.exists(board.path)
+    _assert_stopped_and_answering(hal, board, drive, wait_for, "serial: ")
+    assert wait_for(lambda: "cannot open" in (drive.fault or ""))
+    odo_during = drive.odometry()
+    board.come_back()
+    _assert_recovers(hal, board, drive, wait_for, connects)
+    # Odometry continued from where it was, across the reconnect.
+    assert drive.odometry().left_mm >= odo_during.left_mm
+
+
+def test_garbage_bytes(linked, wait_for) -> None:
+    hal, board, _ = linked
+    drive = _drive_forward(hal, board, wait_for)
+    connects = drive.link.stats.connects
+    # A few stray bytes are shrugged off ...
+    board.inject(b"\x55\xaa\x00")
+    assert wait_for(lambda: drive.link.stats.bad_frames == 1)
+    assert drive.fault is None
+    # ... a burst of garbage resets the link.
+    for _ in range(8):
+        board.inject(os.urandom(12).replace(b"\x00", b"\x01") + b"\x00")
+    _assert_stopped_and_answering(hal, board, drive, wait_for, "garbage on the line")
+    _assert_recovers(hal, board, drive, wait_for, connects)
+
+
+def test_crc_errors(linked, wait_for) -> None:
+    hal, board, _ = linked
+    drive = _drive_forward(hal, board, wait_for)
+    connects = drive.link.stats.connects
+    board.corrupt_crc = True
+    _assert_stopped_and_answering(hal, board, drive, wait_for, "serial: CRC errors")
+    assert drive.link.stats.crc_errors >= 5
+    board.corrupt_crc = False
+    _assert_recovers(hal, board, drive, wait_for, connects)
+
+
+def test_a_board_that_stops_answering(linked, wait_for) -> None:
+    hal, board, _ = linked
+    drive = _drive_forward(hal, board, wait_for)
+    connects = drive.link.stats.connects
+    board.mute = True
+    _assert_stopped_and_answering(hal, board, drive, wait_for, "serial: no reply for 0.3 s")
+    failures = drive.link.stats.failures
+    # While it stays silent the link keeps trying, with growing delays (capped at 0.2 s here).
+    assert wait_for(lambda: drive.link.stats.failures >= failures + 2, 3.0)
+    board.mute = False
+    _assert_recovers(hal, board, drive, wait_for, connects)
+
+
+def test_the_board_restarting_rebases_odometry(linked, wait_for) -> None:
+    hal, board, _ = linked
+    drive = _drive_forward(hal, board, wait_for)
+    assert wait_for(lambda: drive.odometry().left_mm > 20)
+    before = drive.odometry().left_mm
+    with board.lock:
+        board.firmware.reboot(board.firmware._last_step_s)
+    assert wait_for(lambda: drive.link.stats.board_resets == 1)
+    # No jump backwards: the host's cumulative odometry goes on from where it was.
+    assert drive.odometry().left_mm >= before
