@@ -7,8 +7,8 @@ anyone writing a consumer, use it).  Consumers must ignore keys they do not know
 addition keeps ``v``; a change of meaning or type bumps :data:`SCHEMA_VERSION`.
 """
 
-from __future__ import annotations
-
+# No ``from __future__ import annotations`` here: Python 3.11 TypedDicts only see
+# ``NotRequired`` in annotations that are evaluated.
 import types
 import typing
 from collections.abc import Mapping
@@ -238,3 +238,54 @@ def _name(hint: Any) -> str:
 def _short(value: Any) -> str:
     text = repr(value)
     return text if len(text) <= 40 else text[:37] + "..."
+
+
+def example_fields(topic: str) -> dict[str, Any]:
+    """Realistic fields of one ``topic`` message (docs, tests and the benchmark use them)."""
+    if topic == "health":
+        health: HealthFields = {
+            "tick": 1234, "tick_hz": 9.98, "tick_target_hz": 10.0, "overruns": 2,
+            "tick_ms_p50": 6.1, "tick_ms_p99": 14.8, "cpu_pct": 31.5, "rss_mb": 142.3,
+            "uptime_s": 123.4, "mode": "learn", "paused": False,
+            "faults": {"camera": "no frame for 1.2 s, reconnecting"},
+            "battery_v": 7.82, "battery_frac": 0.76, "charging": False}
+        return dict(health)
+    if topic == "perception":
+        bins = [0.01, 0.02, 0.03, 0.05, 0.09, 0.52, 0.12, 0.06, 0.04, 0.03, 0.03]
+        perception: PerceptionFields = {
+            "tick": 1234, "frame_seq": 1851, "pan_deg": 15.0, "tilt_deg": -20.0,
+            "detections": [
+                {"label": "box", "bearing_deg": 12.4, "distance_m": 0.83, "area_px": 412,
+                 "confidence": 0.91},
+                {"label": "goal", "bearing_deg": -20.3, "distance_m": 1.42, "area_px": 880,
+                 "confidence": 0.84}],
+            "objects": {
+                "box": {"known": True, "state": 5, "bearing_deg": 12.0, "peak": 0.52,
+                        "in_view": True},
+                "goal": {"known": True, "state": 3, "bearing_deg": -20.0, "peak": 0.61,
+                         "in_view": True},
+                "charger": {"known": False, "state": None, "bearing_deg": None,
+                            "peak": 0.12, "in_view": False}},
+            "states": {"gamma": 5, "delta": 3, "charger": None},
+            "beliefs": {"box": bins, "goal": bins[::-1], "charger": [1 / 11] * 11}}
+        return dict(perception)
+    if topic == "asm":
+        asm: AsmFields = {
+            "tick": 1234, "sbm": {"push_box": 0.82, "recharge": 0.21, "wander": 0.05},
+            "task": "push_box", "dbm": {"find_box": 0.10, "approach_box": 0.64,
+                                        "push_to_goal": 0.33},
+            "dbm_active": "approach_box", "pattern": "approach_box", "action": "moveFFL",
+            "wheels_mm_s": [150.0, 200.0]}
+        return dict(asm)
+    if topic == "learn":
+        learn: LearnFields = {
+            "learner": "spql", "episode": 17, "steps": 85, "total_steps": 10432,
+            "reward": 0.0, "episode_reward": 1.5, "total_reward": 42.0, "epsilon": 0.1,
+            "tables": {"q": 1386, "ltm_edges": 2210, "dbm": 6}, "last_outcome": "success"}
+        return dict(learn)
+    if topic == "event":
+        event: EventFields = {"kind": "fault", "level": "warning",
+                              "message": "camera: no frame for 1.2 s, reconnecting",
+                              "dropped": 0, "data": {"device": "camera"}}
+        return dict(event)
+    raise ValueError(f"unknown telemetry topic {topic!r}")

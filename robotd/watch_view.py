@@ -1,0 +1,211 @@
+"""How ``robotd watch`` and ``robotd replay`` show telemetry: lines, JSON and a fleet table.
+
+Everything here reads decoded messages defensively: a field may be missing or of the wrong
+type (an older or newer daemon, another program on the endpoint), and the view shows ``?``
+rather than failing.
+
+JSON output (``--json``) is one object per message: ``{"topic", "recv_t", "msg"}``, or
+``{"topic", "recv_t", "error"}`` for a message that does not decode.  msgpack values JSON
+lacks are mapped: binary values become ``{"$b64": "<base64>"}``, non-finite floats ``null``,
+non-string map keys their ``str()``, anything else (an extension type) ``{"$repr": ...}``.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import shutil
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+STALE_AFTER_S = 3.0  # a robot silent this long is shown as stale
+
+
+def to_jsonable(value: Any) -> Any:
+    """``value`` with every part JSON can't hold mapped as the module docstring says."""
+    if value is None or isinstance(value, bool | int | str):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, bytes | bytearray | memoryview):
+        return {"$b64": base64.b64encode(bytes(value)).decode("ascii")}
+    if isinstance(value, dict):
+        return {k if isinstance(k, str) else str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [to_jsonable(v) for v in value]
+    return {"$repr": repr(value)}
+
+
+def json_line(topic: str, recv_t: float, message: dict[str, Any] | None,
+              error: str | None = None) -> str:
+    """One ``--json`` output line (without the newline)."""
+    record: dict[str, Any] = {"topic": topic, "recv_t": recv_t}
+    if error is not None:
+        record["error"] = error
+    else:
+        record["msg"] = to_jsonable(message)
+    return json.dumps(record, separators=(",", ":"), allow_nan=False)
+
+
+def _get(message: dict[str, Any], key: str, kind: type | tuple[type, ...]) -> Any:
+    value = message.get(key)
+    if isinstance(value, bool) and kind in (int, float, (int, float)):
+        return None
+    return value if isinstance(value, kind) else None
+
+
+def _num(value: Any, spec: str, unit: str = "") -> str:
+    return "?" if value is None else f"{value:{spec}}{unit}"
+
+
+def _faults(message: dict[str, Any]) -> str:
+    faults = _get(message, "faults", dict)
+    if faults is None:
+        return "?"
+    return "; ".join(f"{k}: {v}" for k, v in faults.items()) or "-"
+
+
+def _battery(message: dict[str, Any]) -> str:
+    volts = _get(message, "battery_v", (int, float))
+    frac = _get(message, "battery_frac", (int, float))
+    if volts is None:
+        return "?"
+    text = f"{volts:.2f} V"
+    if frac is not None:
+        text += f" {frac * 100:.0f}%"
+    if message.get("charging") is True:
+        text += "+"
+    return text
+
+
+def summary(topic: str, message: dict[str, Any]) -> str:
+    """A one-line digest of one message, for plain (non-TTY) output and replay."""
+    if topic == "health":
+        paused = " paused" if message.get("paused") is True else ""
+        return (f"{_num(_get(message, 'tick_hz', (int, float)), '.1f', ' Hz')} "
+                f"p50 {_num(_get(message, 'tick_ms_p50', (int, float)), '.1f', ' ms')} "
+                f"p99 {_num(_get(message, 'tick_ms_p99', (int, float)), '.1f', ' ms')} "
+                f"overruns {_num(_get(message, 'overruns', int), 'd')} "
+                f"cpu {_num(_get(message, 'cpu_pct', (int, float)), '.0f', '%')} "
+                f"rss {_num(_get(message, 'rss_mb', (int, float)), '.0f', ' MB')} "
+                f"{message.get('mode', '?')}{paused} battery {_battery(message)} "
+                f"faults {_faults(message)}")
+    if topic == "asm":
+        return (f"task {message.get('task') or '-'} dbm {message.get('dbm_active') or '-'} "
+                f"pattern {message.get('pattern') or '-'} action {message.get('action') or '-'}")
+    if topic == "perception":
+        objects = _get(message, "objects", dict) or {}
+        parts = []
+        for label, belief in objects.items():
+            if not isinstance(belief, dict):
+                continue
+            bearing = _get(belief, "bearing_deg", (int, float))
+            seen = "*" if belief.get("in_view") is True else ""
+            parts.append(f"{label}{seen} " + (f"s{belief.get('state')} {bearing:+.0f}deg"
+                                               if belief.get("known") is True
+                                               and bearing is not None else "unknown"))
+        detections = _get(message, "detections", list)
+        count = "?" if detections is None else str(len(detections))
+        return f"{count} detections; " + (", ".join(parts) or "no beliefs")
+    if topic == "learn":
+        return (f"{message.get('learner', '?')} episode "
+                f"{_num(_get(message, 'episode', int), 'd')} "
+                f"step {_num(_get(message, 'steps', int), 'd')} "
+                f"reward {_num(_get(message, 'reward', (int, float)), '+.2f')} "
+                f"(episode {_num(_get(message, 'episode_reward', (int, float)), '+.2f')}) "
+                f"tables {_tables(message)}")
+    if topic == "event":
+        dropped = _get(message, "dropped", int)
+        lost = f" ({dropped} earlier events lost)" if dropped else ""
+        return (f"{str(message.get('level', '?')).upper()} {message.get('kind', '?')}: "
+                f"{message.get('message', '')}{lost}")
+    return " ".join(f"{k}={v!r}" for k, v in message.items() if k not in ("v", "t", "mono"))
+
+
+def _tables(message: dict[str, Any]) -> str:
+    tables = _get(message, "tables", dict)
+    if tables is None:
+        return "?"
+    return " ".join(f"{k}={v}" for k, v in tables.items()) or "-"
+
+
+def plain_line(topic: str, recv_t: float, message: dict[str, Any]) -> str:
+    """``HH:MM:SS.mmm ROBOT TOPIC digest``: one line per message."""
+    stamp = time.strftime("%H:%M:%S", time.localtime(recv_t)) + f".{int(recv_t % 1 * 1000):03d}"
+    return f"{stamp} {message.get('robot', '?')} {topic} {summary(topic, message)}"
+
+
+@dataclass
+class _RobotState:
+    last_rx_s: float = 0.0
+    latest: dict[str, dict[str, Any]] = field(default_factory=dict)
+    last_seq: dict[str, int] = field(default_factory=dict)
+    lost: int = 0
+    messages: int = 0
+
+
+class FleetView:
+    """The live table of ``robotd watch`` on a terminal: one row per robot."""
+
+    COLUMNS = ("ROBOT", "AGE", "TICK", "TASK", "PATTERN", "ACTION", "BATTERY", "MODE",
+               "LOST", "FAULTS", "LAST EVENT")
+
+    def __init__(self) -> None:
+        self.robots: dict[str, _RobotState] = {}
+        self.messages = 0
+        self.malformed = 0
+
+    def update(self, topic: str, message: dict[str, Any], now_s: float) -> None:
+        """Take one decoded message received at monotonic ``now_s``."""
+        robot = str(message.get("robot", "?"))
+        state = self.robots.setdefault(robot, _RobotState())
+        state.last_rx_s = now_s
+        state.latest[topic] = message
+        state.messages += 1
+        self.messages += 1
+        seq = _get(message, "seq", int)
+        if seq is not None:
+            last = state.last_seq.get(topic)
+            if last is not None and seq > last + 1:
+                state.lost += seq - last - 1
+            state.last_seq[topic] = seq  # a lower seq: the daemon restarted, start again
+
+    def rows(self, now_s: float) -> list[tuple[str, ...]]:
+        """The table's rows, robots sorted by id."""
+        rows: list[tuple[str, ...]] = []
+        for robot, state in sorted(self.robots.items()):
+            health = state.latest.get("health", {})
+            asm = state.latest.get("asm", {})
+            event = state.latest.get("event")
+            age_s = now_s - state.last_rx_s
+            mode = str(health.get("mode", "?")) + (" paused" if health.get("paused") else "")
+            rows.append((
+                robot,
+                f"{age_s:.1f}s" + (" STALE" if age_s > STALE_AFTER_S else ""),
+                _num(_get(health, "tick_hz", (int, float)), ".1f", " Hz"),
+                str(asm.get("task") or "-"),
+                str(asm.get("pattern") or "-"),
+                str(asm.get("action") or "-"),
+                _battery(health) if health else "?",
+                mode,
+                str(state.lost),
+                _faults(health) if health else "?",
+                f"{event.get('kind', '?')}: {event.get('message', '')}" if event else "-",
+            ))
+        return rows
+
+    def render(self, now_s: float, *, width: int | None = None) -> str:
+        """The whole screen as text, each line cut to the terminal's width."""
+        width = width or shutil.get_terminal_size((120, 24)).columns
+        rows = [self.COLUMNS, *self.rows(now_s)]
+        widths = [max(len(row[i]) for row in rows) for i in range(len(self.COLUMNS) - 1)]
+        lines = [f"robotd watch: {len(self.robots)} robot(s), {self.messages} messages"
+                 + (f", {self.malformed} malformed" if self.malformed else "")]
+        for row in rows:
+            cells = [cell.ljust(w) for cell, w in zip(row, widths, strict=False)] + [row[-1]]
+            lines.append("  ".join(cells)[:width])
+        if not self.robots:
+            lines.append("(waiting for telemetry...)")
+        return "\n".join(lines)
