@@ -94,7 +94,8 @@ class FileCamera(Camera):
     def _latest(self) -> Frame | None:
         if self._ended:
             return None
-        due = math.floor((self._clock.monotonic() - self._start_s) * self.fps)
+        # The epsilon keeps 0.3 s * 10 fps on frame 3, not on 2.999...
+        due = math.floor((self._clock.monotonic() - self._start_s) * self.fps + 1e-6)
         if due > self._index + MAX_CATCH_UP_FRAMES:
             # A long stall: move the timeline instead of grabbing a backlog on the tick.
             self._start_s += (due - self._index - 1) / self.fps
