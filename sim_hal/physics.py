@@ -42,6 +42,9 @@ _ROOM_BLOCKS = (
     Rect(ROOM.x_min, ROOM.y_max, ROOM.x_max, ROOM.y_max + 1.0),
 )
 OBSTACLES: tuple[Rect, ...] = tuple(w.footprint for w in WALLS) + _ROOM_BLOCKS
+OBSTACLE_NAMES: tuple[str, ...] = (*(f"{w.name} wall" for w in WALLS), "room's west wall",
+                                   "room's east wall", "room's south wall", "room's north wall")
+_BUMPER_HALF_WIDTH = math.tan(math.radians(15.0))  # a contact this near dead ahead hits both
 _OVERLAP_TOLERANCE_M = 1e-6
 _CONTACT_ITERATIONS = 4
 _BUMP_THRESHOLD_M = 1e-4  # a push-back larger than this per substep counts as a bump
@@ -80,6 +83,12 @@ class PhysicsParams:
                              f"{self.max_speed_m_s * self.dt_s:.3f}")
 
 
+_STATE = ("_normal_at", "box_heading", "box_x", "box_y", "bump_left", "bump_right", "bumped",
+          "enc_left_m", "enc_right_m", "mismatch_left", "mismatch_right", "pushing",
+          "robot_heading", "robot_x", "robot_y", "slip_left", "slip_right", "target_left",
+          "target_right", "wheel_left", "wheel_right")
+
+
 class Physics:
     """The bodies' state and the substep that advances it.
 
@@ -87,12 +96,11 @@ class Physics:
     wheels turn, so a standing robot consumes no randomness.
     """
 
-    __slots__ = (
-        "_c2", "_half", "_normal_at", "_normals", "_reach2", "box_heading", "box_x", "box_y",
-        "bumped", "enc_left_m", "enc_right_m", "mismatch_left", "mismatch_right", "params",
-        "pushing", "robot_heading", "robot_x", "robot_y", "slip_left", "slip_right",
-        "target_left", "target_right", "wheel_left", "wheel_right",
-    )
+    __slots__ = ("_bumped_behind", "_c2", "_half", "_normal_at", "_normals", "_reach2",
+        "box_heading", "box_x", "box_y", "bump_left", "bump_right", "bumped", "enc_left_m",
+        "enc_right_m", "mismatch_left", "mismatch_right", "params", "pushing", "robot_heading",
+        "robot_x", "robot_y", "slip_left", "slip_right", "target_left", "target_right",
+        "wheel_left", "wheel_right")
 
     def __init__(self, params: PhysicsParams, normals: Callable[[], list[float]]) -> None:
         self.params = params
@@ -112,6 +120,8 @@ class Physics:
         self.mismatch_left = self.mismatch_right = 0.0
         self.pushing = False
         self.bumped = False
+        self.bump_left = self.bump_right = False  # the front bumper's two switches
+        self._bumped_behind = False
 
     def place(self, robot: tuple[float, float, float], box: tuple[float, float, float],
               mismatch: tuple[float, float]) -> None:
@@ -122,25 +132,34 @@ class Physics:
         self.enc_left_m = self.enc_right_m = 0.0
         self.slip_left = self.slip_right = 0.0
         self.mismatch_left, self.mismatch_right = mismatch
-        self.pushing = self.bumped = False
+        self.pushing = self.bumped = self.bump_left = self.bump_right = False
         self._normal_at = []  # a fresh episode draws fresh slip noise
+
+    def save(self) -> tuple[object, ...]:
+        """The whole mutable state, for :meth:`load` (a refused reset restores it)."""
+        return tuple(getattr(self, name) for name in _STATE)
+
+    def load(self, state: tuple[object, ...]) -> None:
+        """Restore a state from :meth:`save`."""
+        for name, value in zip(_STATE, state, strict=True):
+            setattr(self, name, value)
 
     def overlaps(self) -> list[str]:
         """What currently overlaps (empty in every valid state): for checks and tests."""
         found: list[str] = []
         p = self.params
         cos_b, sin_b = math.cos(self.box_heading), math.sin(self.box_heading)
-        for rect in OBSTACLES:
+        for name, rect in zip(OBSTACLE_NAMES, OBSTACLES, strict=True):
             c = circle_rect(self.robot_x, self.robot_y, p.robot_radius_m, rect)
             if c is not None and c.depth_m > _OVERLAP_TOLERANCE_M:
-                found.append(f"robot/wall {rect}")
+                found.append(f"the robot in the {name}")
             c = square_rect(self.box_x, self.box_y, cos_b, sin_b, self._half, rect)
             if c is not None and c.depth_m > _OVERLAP_TOLERANCE_M:
-                found.append(f"box/wall {rect}")
+                found.append(f"the box in the {name}")
         c = circle_square(self.robot_x, self.robot_y, p.robot_radius_m, self.box_x, self.box_y,
                           cos_b, sin_b, self._half)
         if c is not None and c.depth_m > _OVERLAP_TOLERANCE_M:
-            found.append("robot/box")
+            found.append("the robot in the box")
         return found
 
     def _next_normal(self) -> float:
@@ -159,7 +178,7 @@ class Physics:
         self.enc_left_m += left * dt
         self.enc_right_m += right * dt
         if left == 0.0 and right == 0.0:
-            self.pushing = self.bumped = False
+            self.pushing = self.bumped = self.bump_left = self.bump_right = False
             return 0.0
         gain_left = gain_right = 1.0
         if p.slip > 0.0:
@@ -194,7 +213,8 @@ class Physics:
         p = self.params
         radius = p.robot_radius_m
         half = self._half
-        pushing = bumped = False
+        pushing = False
+        self.bump_left = self.bump_right = False
         dx, dy = self.robot_x - self.box_x, self.robot_y - self.box_y
         near_box = dx * dx + dy * dy < self._reach2
         for _ in range(_CONTACT_ITERATIONS):
@@ -215,7 +235,7 @@ class Physics:
                 if c is not None:
                     self.robot_x += c.normal_x * c.depth_m
                     self.robot_y += c.normal_y * c.depth_m
-                    bumped = bumped or c.depth_m > _BUMP_THRESHOLD_M
+                    self._bump(c.normal_x, c.normal_y, c.depth_m)
             if not moved_box:
                 break
         if near_box:  # what the box would not make room for pushes the robot back
@@ -225,13 +245,29 @@ class Physics:
             if c is not None:
                 self.robot_x += c.normal_x * c.depth_m
                 self.robot_y += c.normal_y * c.depth_m
-                bumped = bumped or c.depth_m > _BUMP_THRESHOLD_M
+                self._bump(c.normal_x, c.normal_y, c.depth_m)
         if self.overlaps():
             (self.robot_x, self.robot_y, self.robot_heading,
              self.box_x, self.box_y, self.box_heading) = prev
-            bumped = True
+            self.bump_left = self.bump_right = True
         self.pushing = pushing
-        self.bumped = bumped
+        self.bumped = self.bump_left or self.bump_right or self._bumped_behind
+        self._bumped_behind = False
+
+    def _bump(self, nx: float, ny: float, depth_m: float) -> None:
+        """Record a push-back of the robot: which front bumper switch it presses, if any."""
+        if depth_m <= _BUMP_THRESHOLD_M:
+            return
+        cos_h, sin_h = math.cos(self.robot_heading), math.sin(self.robot_heading)
+        ahead = -(nx * cos_h + ny * sin_h)  # where the obstacle is, in the robot's frame
+        leftward = -(-nx * sin_h + ny * cos_h)
+        if ahead <= 0.0:
+            self._bumped_behind = True  # no bumper at the back; the contact still counts
+            return
+        if leftward > -_BUMPER_HALF_WIDTH * ahead:
+            self.bump_left = True
+        if leftward < _BUMPER_HALF_WIDTH * ahead:
+            self.bump_right = True
 
     def _push_box(self, nx: float, ny: float, depth: float, px: float, py: float) -> None:
         """Move the box quasi-statically by a push of ``depth`` along ``n`` at point ``p``."""

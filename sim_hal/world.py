@@ -18,6 +18,7 @@ Public API (units in the names; world frame and the playground's layout in
     world.head_angles_deg()  -> (pan_deg, tilt_deg)   # measured (servos lag the target)
     world.battery_voltage_v, world.charge_fraction, world.charging
     world.bumper             # robot pressed against a wall or a jammed box in the last step
+    world.bumper_sides       # (left, right) switches of the front bumper in the last step
     world.pushing_box        # robot in contact with the box in the last substep
     world.robot_pose(), world.box_pose()  -> Pose2D (true poses)
     world.outcome()          -> Outcome.SUCCESS | Outcome.ESCAPE | None (latched until reset)
@@ -25,7 +26,7 @@ Public API (units in the names; world frame and the playground's layout in
     world.ground_truth()     -> plain dict, JSON-ready
     world.np_random          # the one numpy Generator every random draw flows from
 
-Reset options (Gymnasium style; anything else is a :class:`~robotd.errors.HalError`):
+Reset options (Gymnasium style; anything else is a :class:`~sim_hal.errors.SimInputError`):
 ``start`` 1 or 2 (the two initial positions of the paper's Fig. 9) or 0 (random);
 ``robot_pose`` / ``box_pose`` ``(x_m, y_m, heading_deg)`` to place a body explicitly;
 ``battery`` a charge fraction in [0, 1], or ``"keep"`` to carry the charge over.
@@ -48,10 +49,10 @@ from typing import Any
 
 import numpy as np
 
-from robotd.errors import HalError
 from robotd.hal.base import PanTiltLimits
 from robotd.hal.bundle import Outcome
 from sim_hal.battery import Battery, BatteryParams
+from sim_hal.errors import SimInputError
 from sim_hal.layout import (
     DOCK,
     DOCK_MAX_HEADING_ERROR_DEG,
@@ -149,6 +150,7 @@ class World:
         self._outcome: Outcome | None = None
         self._charging = False
         self._bumper = False
+        self._bumper_sides = (False, False)
         self.episode = 0
         self.reset(seed=seed)
 
@@ -159,29 +161,35 @@ class World:
         options = dict(options or {})
         unknown = sorted(set(options) - RESET_OPTIONS)
         if unknown:
-            raise HalError(f"unknown reset option(s) {', '.join(unknown)} "
-                           f"(known: {', '.join(sorted(RESET_OPTIONS))})")
+            raise SimInputError(f"unknown reset option(s) {', '.join(unknown)} "
+                                f"(known: {', '.join(sorted(RESET_OPTIONS))})")
         start = _option_start(options.get("start", self.params.start))
         charge = _option_battery(options.get("battery", self.params.initial_charge),
                                  self._battery.charge)
+        robot_pose = (_option_pose("robot_pose", options["robot_pose"])
+                      if "robot_pose" in options else None)
+        box_pose = _option_pose("box_pose", options["box_pose"]) if "box_pose" in options else None
         if seed is not None:
             self.np_random = np.random.default_rng(seed)
         rng = self.np_random
-        self._physics_rng = np.random.default_rng(int(rng.integers(2**63)))
-        self._sensor_seed = int(rng.integers(2**63))
-        self._lighting = draw_lighting(rng, self.params.lighting)
+        physics_rng = np.random.default_rng(int(rng.integers(2**63)))
+        sensor_seed = int(rng.integers(2**63))
+        lighting = draw_lighting(rng, self.params.lighting)
         mismatch = rng.normal(0.0, self.params.physics.wheel_mismatch_sigma, 2)
         robot, box = self._start_poses(start, rng)
-        if "robot_pose" in options:
-            robot = _option_pose("robot_pose", options["robot_pose"])
-        if "box_pose" in options:
-            box = _option_pose("box_pose", options["box_pose"])
+        robot = robot_pose or robot
+        box = box_pose or box
+        saved = self._physics.save()
         self._physics.place(robot, box, (float(mismatch[0]), float(mismatch[1])))
         problems = self._physics.overlaps()
-        inside = ROOM.contains(robot[0], robot[1]) and ROOM.contains(box[0], box[1])
-        if problems or not inside:
-            raise HalError(f"reset: the start poses overlap ({'; '.join(problems)})" if problems
-                           else "reset: a start pose lies outside the lab room")
+        if not (ROOM.contains(robot[0], robot[1]) and ROOM.contains(box[0], box[1])):
+            problems.append("a body outside the lab room")
+        if problems:  # refuse the poses and keep the episode that was running
+            self._physics.load(saved)
+            raise SimInputError(f"reset: impossible start poses ({'; '.join(problems)})")
+        self._physics_rng = physics_rng
+        self._sensor_seed = sensor_seed
+        self._lighting = lighting
         self._battery = Battery(self.params.battery, charge)
         self._steps = 0
         self._target_s = 0.0
@@ -190,6 +198,7 @@ class World:
             0.0, self.params.default_tilt_deg)[1]
         self._outcome = None
         self._bumper = False
+        self._bumper_sides = (False, False)
         self._charging = self._docked()
         self.episode += 1
         self._check_outcome()
@@ -252,12 +261,14 @@ class World:
         dt = params.physics.dt_s
         pan_step = params.pan_rate_deg_s * dt
         tilt_step = params.tilt_rate_deg_s * dt
-        bumper = False
+        bumper = bump_left = bump_right = False
         for _ in range(count):
             if battery.empty:  # the motor board browns out
                 physics.target_left = physics.target_right = 0.0
             load = physics.substep()
             bumper = bumper or physics.bumped
+            bump_left = bump_left or physics.bump_left
+            bump_right = bump_right or physics.bump_right
             if load > 0.0:
                 self._charging = self._docked()
                 if self._outcome is None:
@@ -271,6 +282,7 @@ class World:
                                       tilt_step)
         self._steps += count
         self._bumper = bumper
+        self._bumper_sides = (bump_left, bump_right)
 
     @property
     def time_s(self) -> float:
@@ -314,6 +326,11 @@ class World:
     def bumper(self) -> bool:
         """Whether the robot pressed against a wall or a jammed box during the last step."""
         return self._bumper
+
+    @property
+    def bumper_sides(self) -> tuple[bool, bool]:
+        """The front bumper's (left, right) switches during the last step."""
+        return self._bumper_sides
 
     @property
     def pushing_box(self) -> bool:
@@ -404,7 +421,7 @@ def _finite(value: float, name: str) -> float:
 def _option_start(value: Any) -> int:
     allowed = (RANDOM_START, *sorted(START_POSES))
     if isinstance(value, bool) or not isinstance(value, int) or value not in allowed:
-        raise HalError(f"reset option start={value!r} is not one of "
+        raise SimInputError(f"reset option start={value!r} is not one of "
                        f"{', '.join(map(str, allowed))} (0: random)")
     return value
 
@@ -413,7 +430,7 @@ def _option_battery(value: Any, current: float) -> float:
     if value == "keep":
         return current
     if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value <= 1:
-        raise HalError(f"reset option battery={value!r} is not a charge fraction in [0, 1] "
+        raise SimInputError(f"reset option battery={value!r} is not a charge fraction in [0, 1] "
                        "or 'keep'")
     return float(value)
 
@@ -422,7 +439,8 @@ def _option_pose(name: str, value: Any) -> tuple[float, float, float]:
     try:
         x_m, y_m, heading_deg = (float(v) for v in value)
     except (TypeError, ValueError):
-        raise HalError(f"reset option {name}={value!r} is not (x_m, y_m, heading_deg)") from None
+        raise SimInputError(f"reset option {name}={value!r} is not (x_m, y_m, heading_deg)",
+                            ) from None
     if not all(math.isfinite(v) for v in (x_m, y_m, heading_deg)):
-        raise HalError(f"reset option {name}={value!r} is not finite")
+        raise SimInputError(f"reset option {name}={value!r} is not finite")
     return x_m, y_m, math.radians(heading_deg)
