@@ -1,0 +1,374 @@
+"""Grid Bayesian filters over the position of objects relative to the robot (paper Fig. 7).
+
+One :class:`PolarBeliefs` holds the beliefs of several objects on one polar grid around the
+robot: ``bearing_cell_deg`` sectors times ``range_cells`` rings spaced evenly in log-range
+(fine near the robot, where a step forward changes bearings most).  All objects share the
+grid and the robot's motion, so every step is one set of numpy operations on a small
+(objects, rings, sectors) array, never a Python loop over cells.
+
+Motion (odometry) without numerical blur: moving a belief on a grid by a fraction of a cell
+each tick smears it (linear interpolation adds up to a quarter cell of variance per tick, tens
+of degrees after a few seconds of driving).  So the grid stays fixed in the robot's frame of
+the last *re-gridding*, and the motion since then is kept exactly as a pending rigid
+transform: every cell is a point mass whose position in the current robot frame is computed
+from it.  Only after ``regrid_mm`` of travel is the belief re-sampled (bilinearly, once) onto
+a grid centred on the robot again; turning never re-samples.  The odometry's noise is real
+uncertainty: its variance accumulates and is applied as a blur along the sectors (per ring:
+a sideways error of d mm is d / r radians of bearing at range r) and across the rings, once
+the accumulated spread reaches half a cell.
+
+Measurement: a detection multiplies the belief by a Gaussian in bearing and log-range, mixed
+with a floor (an outlier is possible); no detection multiplies the cells the camera sees
+(inside the field of view, beyond the nearest floor it sees) by ``1 - detection_probability``
+-- negative information: probability mass leaves the field of view.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from robotd.config import FilterConfig
+
+FloatArray = npt.NDArray[np.float64]
+
+# Every update mixes this share of a uniform belief back in, so that no cell underflows to
+# zero (a belief must be able to recover from a wrong odometry step or a moved object).
+_UNIFORM_MIX = 1e-4
+# Accumulated odometry spread (in cells, standard deviation) at which it is applied as a blur.
+_BLUR_AT_CELLS = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class Measurement:
+    """What one object's detection says, in the robot body frame."""
+
+    bearing_deg: float
+    distance_m: float
+    confidence: float
+
+
+@dataclass(frozen=True, slots=True)
+class Readout:
+    """The estimates of one object read from its belief."""
+
+    bearing_deg: float  # most likely bearing (weighted mean around the peak)
+    certainty: float  # mass within known_window_deg of the peak
+    distance_m: float  # log-mean range of the mass near the most likely bearing
+    band_masses: tuple[float, ...]  # distance band masses, given the bearing
+
+
+class PolarBeliefs:
+    """``count`` grid Bayesian filters on one polar grid, moved and updated together.
+
+    ``p`` is (count, rings * sectors): ring-major, so ``p.reshape(count, rings, sectors)``
+    is the polar picture.  The per-tick work is a handful of numpy calls on it; the cells'
+    current directions sit in one (cells, features) matrix so that every readout (mean
+    direction, range, band masses, total) is a single matrix product.
+    """
+
+    def __init__(self, config: FilterConfig, count: int) -> None:
+        if count < 1:
+            raise ValueError("need at least one object")
+        self.config = config
+        self.count = count
+        self.cell_deg = config.bearing_cell_deg
+        self.sectors = round(360.0 / self.cell_deg)
+        self.rings = config.range_cells
+        self.cells = self.rings * self.sectors
+        self._zero_sector = self.sectors // 2  # sector j has its centre at (j - zero) * cell
+        self.bearing_centres_deg: FloatArray = np.asarray(
+            (np.arange(self.sectors) - self._zero_sector) * self.cell_deg, dtype=np.float64)
+        ring_edges = np.geomspace(config.range_min_m, config.range_max_m, self.rings + 1)
+        self.ring_centres_m: FloatArray = np.asarray(np.sqrt(ring_edges[:-1] * ring_edges[1:]),
+                                                     dtype=np.float64)
+        self._log_r0 = math.log(float(self.ring_centres_m[0]))
+        self._dlog = math.log(float(self.ring_centres_m[1] / self.ring_centres_m[0]))
+        beta = np.radians(self.bearing_centres_deg)
+        self._cos_b = np.cos(beta)
+        self._sin_b = np.sin(beta)
+        r = self.ring_centres_m[:, None]
+        self._gx: FloatArray = np.ravel(r * self._cos_b[None, :])
+        self._gy: FloatArray = np.ravel(r * self._sin_b[None, :])
+        self._log_rings: FloatArray = np.repeat(np.log(self.ring_centres_m), self.sectors)
+        self._offsets = (np.arange(count) * self.cells)[:, None]  # bincount per object
+        self._offsets_b = (np.arange(count) * self.sectors)[:, None]
+        window = round(config.known_window_deg / self.cell_deg)
+        # Circulant box: (marginal @ box)[c] = mass within `window` sectors of sector c.
+        diff = (np.arange(self.sectors)[:, None] - np.arange(self.sectors)[None, :]) % self.sectors
+        self._box: FloatArray = (np.minimum(diff, self.sectors - diff) <= window).astype(
+            np.float64)
+        self._band_edges_log = np.log(np.asarray(config.distance_band_edges_m, dtype=np.float64))
+        self._bands = len(config.distance_band_edges_m) + 1
+        self._cos_window = math.cos(math.radians(config.known_window_deg))
+        self._cos_wide = math.cos(math.radians(min(1.5 * config.known_window_deg, 180.0)))
+        self._kappa = 1.0 / math.radians(config.detection_sigma_deg) ** 2  # von Mises ~ Gauss
+        self._range_k = 0.5 / config.detection_range_sigma ** 2
+        self.p: FloatArray = np.empty((count, self.cells))
+        self.reset()
+
+    # --- state -----------------------------------------------------------------------------
+
+    def reset(self, index: int | None = None) -> None:
+        """Forget everything about one object (or all): a uniform belief."""
+        uniform = 1.0 / self.cells
+        if index is None:
+            self.p.fill(uniform)
+            self._theta_deg = 0.0  # current robot heading in the grid frame
+            self._tx_m = self._ty_m = 0.0  # current robot position in the grid frame
+            self._var_heading_deg2 = 0.0
+            self._var_shift_m2 = 0.0
+            self._frame_valid = False
+        else:
+            self.p[index].fill(uniform)
+        self._readout: list[Readout] | None = None
+
+    # --- motion ----------------------------------------------------------------------------
+
+    def predict(self, d_forward_mm: float, d_left_mm: float, d_theta_deg: float) -> None:
+        """The robot moved (in its frame at the start of the step) and turned."""
+        if not (math.isfinite(d_forward_mm) and math.isfinite(d_left_mm)
+                and math.isfinite(d_theta_deg)):
+            raise ValueError("odometry steps must be finite numbers")
+        if d_forward_mm == 0.0 and d_left_mm == 0.0 and d_theta_deg == 0.0:
+            return
+        cfg = self.config
+        heading = math.radians(self._theta_deg)
+        df, dl = d_forward_mm / 1000.0, d_left_mm / 1000.0
+        self._tx_m += df * math.cos(heading) - dl * math.sin(heading)
+        self._ty_m += df * math.sin(heading) + dl * math.cos(heading)
+        self._theta_deg = (self._theta_deg + d_theta_deg + 180.0) % 360.0 - 180.0
+        travel_m = math.hypot(df, dl)
+        self._var_heading_deg2 += ((cfg.turn_noise * d_theta_deg) ** 2
+                                   + (cfg.drift_deg_per_m * travel_m) ** 2)
+        self._var_shift_m2 += (cfg.travel_noise * travel_m) ** 2
+        self._frame_valid = False
+        self._readout = None
+        if self._pending_blur_cells() >= _BLUR_AT_CELLS:
+            self._apply_blur()
+        if math.hypot(self._tx_m, self._ty_m) * 1000.0 >= cfg.regrid_mm:
+            self._apply_blur()
+            self._regrid()
+
+    def _pending_blur_cells(self) -> float:
+        # The innermost ring spreads fastest (a shift is largest relative to its range).
+        r0 = float(self.ring_centres_m[0])
+        shift_deg = math.degrees(math.sqrt(self._var_shift_m2) / r0)
+        bearing = math.hypot(math.sqrt(self._var_heading_deg2), shift_deg) / self.cell_deg
+        log_range = math.sqrt(self._var_shift_m2) / r0 / self._dlog
+        return max(bearing, log_range)
+
+    def _apply_blur(self) -> None:
+        """Apply the accumulated odometry noise: blur along the sectors and across the rings."""
+        if self._var_heading_deg2 == 0.0 and self._var_shift_m2 == 0.0:
+            return
+        polar = self.p.reshape(self.count, self.rings, self.sectors)
+        # Per ring: a sideways error of d metres is d / r radians of bearing.
+        shift_deg2 = self._var_shift_m2 / self.ring_centres_m ** 2 * (180.0 / math.pi) ** 2
+        sigma = np.sqrt(self._var_heading_deg2 + shift_deg2) / self.cell_deg
+        freq = np.arange(self.sectors // 2 + 1)
+        # A Gaussian blur along the (circular) sectors is a product in the Fourier domain.
+        transfer = np.exp(-2.0 * (math.pi * sigma[:, None] * freq[None, :] / self.sectors) ** 2)
+        polar = np.fft.irfft(np.fft.rfft(polar, axis=2) * transfer, n=self.sectors, axis=2)
+        # Across rings: a relative range error; rings are even in log-range, so sigma / r.
+        sigma_rings = np.sqrt(self._var_shift_m2) / self.ring_centres_m / self._dlog
+        if float(sigma_rings.max()) > 0.05:
+            index = np.arange(self.rings, dtype=np.float64)
+            spread = np.maximum(sigma_rings, 1e-3)[:, None]
+            kernel = np.exp(-0.5 * ((index[None, :] - index[:, None]) / spread) ** 2)
+            kernel /= kernel.sum(axis=1, keepdims=True)  # from ring s to ring d, mass kept
+            polar = np.einsum("ksb,sd->kdb", polar, kernel)
+        self.p = np.ascontiguousarray(np.maximum(polar, 0.0).reshape(self.count, self.cells))
+        self._var_heading_deg2 = 0.0
+        self._var_shift_m2 = 0.0
+
+    def _regrid(self) -> None:
+        """Re-sample the belief on a grid centred on the robot (orientation unchanged)."""
+        x = self._gx - self._tx_m
+        y = self._gy - self._ty_m
+        fb = np.degrees(np.arctan2(y, x)) / self.cell_deg + self._zero_sector
+        j0f = np.floor(fb)
+        a = fb - j0f
+        j0 = j0f.astype(np.int64) % self.sectors
+        j1 = (j0 + 1) % self.sectors
+        log_r = np.log(np.maximum(np.hypot(x, y), 1e-6))
+        fr = np.clip((log_r - self._log_r0) / self._dlog, 0.0, self.rings - 1.0)
+        i0 = np.minimum(np.floor(fr).astype(np.int64), self.rings - 2)
+        b = fr - i0
+        i1 = i0 + 1
+        idx = np.stack([i0 * self.sectors + j0, i0 * self.sectors + j1,
+                        i1 * self.sectors + j0, i1 * self.sectors + j1])
+        w = np.stack([(1 - b) * (1 - a), (1 - b) * a, b * (1 - a), b * a])
+        targets = idx[None, :, :] + self._offsets[:, :, None]
+        moved = np.bincount(targets.ravel(), weights=(self.p[:, None, :] * w[None]).ravel(),
+                            minlength=self.count * self.cells)
+        self.p = moved.astype(np.float64, copy=False).reshape(self.count, self.cells)
+        self._tx_m = self._ty_m = 0.0
+        self._frame_valid = False
+
+    # --- where the cells are now -------------------------------------------------------------
+
+    def _frame(self) -> None:
+        """Each cell's direction and log-range in the current robot frame (cached).
+
+        Kept as the columns of ``_features`` (cos, sin, log-range, one column per distance
+        band, ones), so that a belief times it sums everything the readouts need, and
+        directions as (cos, sin) pairs so that angle differences need no float modulo.
+        """
+        if self._frame_valid:
+            return
+        theta = math.radians(self._theta_deg)
+        cos_t, sin_t = math.cos(theta), math.sin(theta)
+        features = np.empty((self.cells, 4 + self._bands))
+        if self._tx_m == 0.0 and self._ty_m == 0.0:
+            cos_row = self._cos_b * cos_t + self._sin_b * sin_t
+            sin_row = self._sin_b * cos_t - self._cos_b * sin_t
+            features[:, 0].reshape(self.rings, self.sectors)[:] = cos_row
+            features[:, 1].reshape(self.rings, self.sectors)[:] = sin_row
+            features[:, 2] = self._log_rings
+        else:
+            x = self._gx - self._tx_m
+            y = self._gy - self._ty_m
+            r = np.maximum(np.hypot(x, y), 1e-6)
+            features[:, 0] = (x * cos_t + y * sin_t) / r
+            features[:, 1] = (y * cos_t - x * sin_t) / r
+            features[:, 2] = np.log(r)
+        band = np.searchsorted(self._band_edges_log, features[:, 2], side="right")
+        features[:, 3:3 + self._bands] = band[:, None] == np.arange(self._bands)[None, :]
+        features[:, -1] = 1.0
+        self._features = features
+        self._directions = np.ascontiguousarray(features[:, :2].T)  # (2, cells)
+        self._log_r = np.ascontiguousarray(features[:, 2])
+        self._frame_valid = True
+
+    def cell_bearings_deg(self) -> FloatArray:
+        """Each cell's bearing in the current robot frame (cells,), degrees."""
+        self._frame()
+        return np.asarray(np.degrees(np.arctan2(self._directions[1], self._directions[0])),
+                          dtype=np.float64)
+
+    def cell_log_ranges(self) -> FloatArray:
+        """Each cell's log(range / m) in the current robot frame (cells,)."""
+        self._frame()
+        return self._log_r
+
+    # --- measurement -------------------------------------------------------------------------
+
+    def update(self, measurements: list[Measurement | None], *, fov_centre_deg: float,
+               hfov_deg: float, nearest_visible_m: float | None,
+               camera_forward_m: float = 0.0) -> None:
+        """One frame: a measurement per object, or ``None`` (negative information)."""
+        if len(measurements) != self.count:
+            raise ValueError(f"need {self.count} measurements, got {len(measurements)}")
+        cfg = self.config
+        self._frame()
+        factor: FloatArray | None = None
+        if any(m is not None for m in measurements):
+            # All objects at once with per-object coefficients: L = (1 - w) + w * G, where G is
+            # a von Mises (a Gaussian of sigma_deg near its peak) in bearing times a Gaussian in
+            # log-range; w = 0 for objects without a detection (their rows are replaced below).
+            units, logs, weights = [], [], []
+            for m in measurements:
+                if m is None:
+                    units.append((1.0, 0.0))
+                    logs.append(0.0)
+                    weights.append(0.0)
+                    continue
+                angle = math.radians(m.bearing_deg)
+                units.append((math.cos(angle), math.sin(angle)))
+                logs.append(math.log(max(m.distance_m, 1e-3)))
+                weights.append((1.0 - cfg.outlier_probability) * min(max(m.confidence, 0.0), 1.0))
+            w = np.array(weights)[:, None]
+            z = (np.array(units) @ self._directions - 1.0) * self._kappa
+            z -= self._range_k * (self._log_r[None, :] - np.array(logs)[:, None]) ** 2
+            factor = np.exp(z)
+            factor *= w
+            factor += 1.0 - w
+        unseen = [k for k, m in enumerate(measurements) if m is None]
+        if unseen:
+            negative = 1.0 - cfg.detection_probability * self._visibility(
+                fov_centre_deg, hfov_deg, nearest_visible_m, camera_forward_m)
+            if factor is None:
+                self.p *= negative
+            else:
+                factor[unseen] = negative
+        if factor is not None:
+            self.p *= factor
+        total = self.p.sum(axis=1, keepdims=True) * (1.0 / (1.0 - _UNIFORM_MIX))
+        self.p /= total
+        self.p += _UNIFORM_MIX / self.cells
+        self._readout = None
+
+    def _visibility(self, centre_deg: float, hfov_deg: float, nearest_m: float | None,
+                    forward_m: float) -> FloatArray:
+        """How much each cell is inside the view (0..1, a one-cell ramp at the edges)."""
+        centre = math.radians(centre_deg)
+        unit = np.array([math.cos(centre), math.sin(centre)])
+        if forward_m:
+            # The camera sits ahead of the robot's centre: bearings from there differ nearby.
+            r = np.exp(self._log_r)
+            x = r * self._directions[0] - forward_m
+            y = r * self._directions[1]
+            cos_off = (x * unit[0] + y * unit[1]) / np.maximum(np.hypot(x, y), 1e-6)
+        else:
+            cos_off = unit @ self._directions
+        half = math.radians(hfov_deg / 2.0)
+        ramp = math.radians(self.cell_deg / 2.0)
+        lo, hi = math.cos(min(half + ramp, math.pi)), math.cos(max(half - ramp, 0.0))
+        inside = np.clip((cos_off - lo) * (1.0 / max(hi - lo, 1e-9)), 0.0, 1.0)
+        if nearest_m is not None and nearest_m > 0:
+            inside *= np.clip((self._log_r - math.log(nearest_m)) / self._dlog + 0.5, 0.0, 1.0)
+        return np.asarray(inside, dtype=np.float64)
+
+    # --- reading the beliefs ----------------------------------------------------------------
+
+    def bearing_marginals(self) -> FloatArray:
+        """(objects, sectors): each belief's bearing distribution in the current robot frame.
+
+        Each cell's mass is split linearly between the two sectors its bearing falls between,
+        which keeps the mean bearing exact whatever the pending motion.  (For telemetry: a
+        few tens of microseconds.)
+        """
+        fb = self.cell_bearings_deg() / self.cell_deg + self._zero_sector
+        j0f = np.floor(fb)
+        a = fb - j0f
+        j0 = j0f.astype(np.int64) % self.sectors
+        j1 = (j0 + 1) % self.sectors
+        index = np.concatenate([j0[None, :] + self._offsets_b, j1[None, :] + self._offsets_b],
+                               axis=1)
+        weights = np.concatenate([self.p * (1.0 - a), self.p * a], axis=1)
+        marginal = np.bincount(index.ravel(), weights=weights.ravel(),
+                               minlength=self.count * self.sectors)
+        return marginal.astype(np.float64, copy=False).reshape(self.count, self.sectors)
+
+    def readouts(self) -> list[Readout]:
+        """Most likely bearing, certainty and distance of every object (cached).
+
+        The peak is found on the grid's own sectors (window sums of the ring-summed belief),
+        then refined with the cells' exact current directions: the mean direction of the mass
+        within 1.5 windows of it is the most likely bearing, and the mass within one window of
+        that is the certainty (with its mean log-range and its distance band masses).
+        """
+        if self._readout is not None:
+            return self._readout
+        self._frame()
+        polar = self.p.reshape(self.count, self.rings, self.sectors)
+        peak = np.argmax(polar.sum(axis=1) @ self._box, axis=1)
+        rough = np.radians((peak - self._zero_sector) * self.cell_deg - self._theta_deg)
+        units = np.stack([np.cos(rough), np.sin(rough)], axis=1)
+        sums = (self.p * (units @ self._directions >= self._cos_wide)) @ self._features
+        best = np.arctan2(sums[:, 1], sums[:, 0])
+        units = np.stack([np.cos(best), np.sin(best)], axis=1)
+        sums = (self.p * (units @ self._directions >= self._cos_window)) @ self._features
+        total = np.maximum(sums[:, -1], 1e-300)
+        log_r = sums[:, 2] / total
+        bands = sums[:, 3:3 + self._bands] / total[:, None]
+        best_deg = np.degrees(best)
+        self._readout = [
+            Readout(float(best_deg[k]), float(sums[k, -1]), math.exp(float(log_r[k])),
+                    tuple(float(v) for v in bands[k]))
+            for k in range(self.count)]
+        return self._readout
