@@ -127,8 +127,14 @@ class Autosaver:
             self._first_change_s = None
         return self._snapshot_and_submit(snapshot_fn, first, last)
 
-    def save_now(self, snapshot_fn: SnapshotFn) -> Future[SaveResult]:
-        """Save at once, whatever the debounce (call on the tick thread)."""
+    def save_now(self, snapshot_fn: SnapshotFn, *, reason: str = "request",
+                 ) -> Future[SaveResult]:
+        """Save at once, whatever the debounce (call on the tick thread).
+
+        ``reason`` (``episode``, ``sigterm``, ``control``...) goes to the debug log.  Wait for
+        the save with the future's ``result(timeout)``.
+        """
+        log.debug("saving the tables now (%s)", reason)
         with self._cond:
             if self._closed:
                 raise TableError("the autosaver is closed")
@@ -177,7 +183,7 @@ class Autosaver:
         the thread is then left to finish on its own (it does not keep the process alive).
         """
         if snapshot_fn is not None and self.dirty and not self._closed:
-            self.save_now(snapshot_fn)
+            self.save_now(snapshot_fn, reason="close")
         idle = self.flush(timeout_s)
         with self._cond:
             self._closed = True
@@ -245,7 +251,9 @@ class Autosaver:
                     self._first_change_s = now_s
                     self._last_change_s = now_s
                 self._events.append(("tables_save_failed",
-                                     {"error": str(error), "retry_in_s": delay_s,
+                                     {"message": f"saving the tables failed: {error}; "
+                                                 f"retrying in {delay_s:.0f} s",
+                                      "error": str(error), "retry_in_s": delay_s,
                                       "failures": self._failures}))
                 log.error("saving the tables failed (%s); retrying in %.0f s", error, delay_s)
             self._busy = False

@@ -12,7 +12,7 @@ from collections.abc import Hashable, Mapping
 from typing import Any
 
 from robotd.persist.format import TableSet
-from robotd.persist.plain import thaw
+from robotd.persist.plain import key_path, thaw
 from robotd.persist.schema import iter_ltm, iter_q, node_key
 from robotd.persist.signature import signature_differences
 
@@ -135,7 +135,7 @@ def diff_tables(a: TableSet, b: TableSet) -> dict[str, Any]:
         elif name not in a.tables:
             learners[name] = {"only_in": "b"}
         else:
-            changed = _diff_learner(a.tables[name], b.tables[name], f"tables.{name}")
+            changed = _diff_learner(a.tables[name], b.tables[name], key_path("tables", name))
             if changed:
                 learners[name] = changed
     if learners:

@@ -38,7 +38,7 @@ from robotd._version import __version__
 from robotd.errors import TableError
 from robotd.persist.errors import CorruptTableError, IncompatibleTableError
 from robotd.persist.migrations import MIGRATIONS, Document, Migrations
-from robotd.persist.plain import check_plain, describe
+from robotd.persist.plain import check_plain, describe, key_path
 from robotd.persist.schema import check_learner_state, check_plan
 from robotd.persist.signature import DIGEST_BYTES, signature_digest
 
@@ -215,6 +215,23 @@ def read_header(data: bytes, source: str,
                   body_crc32=body_crc, signature_digest=bytes(digest))
 
 
+def peek_generation(data: bytes) -> int | None:
+    """The generation in an intact header, whatever the rest of the file; else ``None``.
+
+    A damaged file's generation must not be reused by the next save.
+    """
+    if len(data) < _PREFIX.size or data[: len(MAGIC)] != MAGIC:
+        return None
+    header_bytes = _PREFIX.unpack_from(data)[2]
+    if not HEADER_BYTES <= header_bytes <= min(len(data), MAX_HEADER_BYTES):
+        return None
+    if zlib.crc32(data[: header_bytes - 4]) != struct.unpack_from("<I", data,
+                                                                 header_bytes - 4)[0]:
+        return None
+    generation: int = struct.unpack_from("<Q", data, 16)[0]
+    return generation
+
+
 def _unpack(data: bytes, what: str, source: str) -> Any:
     try:
         # The limits default to the buffer's size (msgpack >= 1.0), so a length inside the
@@ -244,7 +261,7 @@ def _check_contents(meta: Any, body: Any, source: str) -> None:
     if not isinstance(tables, dict):
         raise CorruptTableError(f"{source}: body.tables is missing or not a map")
     for name, state in tables.items():
-        check_learner_state(state, f"{source}: tables.{name}")
+        check_learner_state(state, key_path(f"{source}: tables", name))
     check_plan(plan, f"{source}: plan")
 
 

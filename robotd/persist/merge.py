@@ -29,7 +29,7 @@ from typing import Any
 
 from robotd.persist.errors import IncompatibleTableError
 from robotd.persist.format import TableSet
-from robotd.persist.plain import describe, thaw
+from robotd.persist.plain import describe, key_path, thaw
 from robotd.persist.schema import iter_ltm, iter_q, node_key
 
 
@@ -166,7 +166,7 @@ def merge_tables(here: TableSet, incoming: TableSet) -> tuple[TableSet, MergeRep
     tables: dict[str, Mapping[str, Any]] = dict(here.tables)
     for name, state in incoming.tables.items():
         if name in tables:
-            tables[name] = merge_learner(tables[name], state, f"tables.{name}", report)
+            tables[name] = merge_learner(tables[name], state, key_path("tables", name), report)
             report.learners_merged += 1
         else:
             tables[name] = state

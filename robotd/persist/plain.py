@@ -39,10 +39,17 @@ def check_plain(value: Any, where: str) -> None:
             for key, v in item.items():
                 if not isinstance(key, str):
                     raise CorruptTableError(f"{where}{path}: map key {key!r} is not a string")
-                stack.append((v, f"{path}.{key}", depth + 1))
+                stack.append((v, key_path(path, key), depth + 1))
         else:
             raise CorruptTableError(
                 f"{where}{path}: unexpected value of type {type(item).__name__}")
+
+
+def key_path(prefix: str, key: object) -> str:
+    """``prefix.key``, or ``prefix[<repr>]`` for a key that would break a one-line message."""
+    if isinstance(key, str) and key.isprintable() and key and "." not in key and "[" not in key:
+        return f"{prefix}.{key}" if prefix else key
+    return f"{prefix}[{key!r}]"
 
 
 def freeze(value: Any) -> Hashable:

@@ -22,7 +22,7 @@ from collections.abc import Hashable, Iterator, Mapping
 from typing import Any
 
 from robotd.persist.errors import CorruptTableError
-from robotd.persist.plain import describe, freeze
+from robotd.persist.plain import describe, freeze, key_path
 
 QEntry = tuple[Hashable, list[float], list[int]]
 LtmEdge = tuple[Hashable, int, Hashable, float, int]
@@ -133,7 +133,7 @@ def check_plan(plan: Any, where: str) -> None:
     if not isinstance(plan, Mapping):
         raise CorruptTableError(f"{where}: the plan must be a map of SBM name to DBM nodes")
     # Iterative: a plan's depth is small, but a damaged file's need not be.
-    stack: list[tuple[Any, str]] = [(nodes, f"{where}.{name}") for name, nodes in plan.items()]
+    stack: list[tuple[Any, str]] = [(nodes, key_path(where, name)) for name, nodes in plan.items()]
     while stack:
         nodes, at = stack.pop()
         if not isinstance(nodes, list):

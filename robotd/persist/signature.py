@@ -19,7 +19,7 @@ from typing import Any
 
 from robotd.errors import TableError
 from robotd.persist.errors import SignatureMismatchError
-from robotd.persist.plain import describe
+from robotd.persist.plain import describe, key_path
 
 DIGEST_BYTES = 32
 
@@ -51,7 +51,7 @@ def signature_differences(ours: Any, theirs: Any, path: str = "", *, here: str =
     if isinstance(ours, Mapping) and isinstance(theirs, Mapping):
         found: list[str] = []
         for key in sorted(set(ours) | set(theirs), key=str):
-            sub = f"{path}.{key}" if path else str(key)
+            sub = key_path(path, key)
             if key not in theirs:
                 found.append(f"{sub}: {describe(ours[key])} {here}, absent {there}")
             elif key not in ours:

@@ -21,6 +21,7 @@ other state/action spaces) is refused with the reason and left where it is.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import errno
 import fcntl
 import logging
@@ -37,7 +38,15 @@ from robotd.persist.errors import (
     IncompatibleTableError,
     StateDirLockedError,
 )
-from robotd.persist.format import TableFile, TableSet, decode, encode, read_bytes, read_header
+from robotd.persist.format import (
+    TableFile,
+    TableSet,
+    decode,
+    encode,
+    peek_generation,
+    read_bytes,
+    read_header,
+)
 from robotd.persist.fsutil import fsync_dir, move_aside, write_durably
 from robotd.persist.migrations import MIGRATIONS, Migrations
 from robotd.persist.signature import check_signature
@@ -76,18 +85,29 @@ class LoadResult:
         return None if self.file is None else self.file.tables
 
     @property
+    def path(self) -> str | None:
+        """The file the tables came from, or ``None``."""
+        return None if self.file is None else self.file.source
+
+    @property
     def used_backup(self) -> bool:
         """Whether the previous generation was loaded because the current one was unusable."""
         return any(kind == "tables_backup_used" for kind, _ in self.events)
 
 
 class TableStore:
-    """The tables file of one robot in ``state_dir`` (see the module doc for the layout)."""
+    """The tables file of one robot in ``state_dir`` (see the module doc for the layout).
 
-    def __init__(self, state_dir: str | os.PathLike[str], *, on_event: EventFn | None = None,
-                 wall_clock: Callable[[], float] = time.time,
+    ``on_event(kind, detail)`` hears of damaged files and fallbacks; ``detail`` is a map with
+    at least ``message`` (one line for a human).  ``robot_id`` is written into saved tables
+    whose :class:`TableSet` leaves it empty.
+    """
+
+    def __init__(self, state_dir: str | os.PathLike[str], *, robot_id: str = "",
+                 on_event: EventFn | None = None, wall_clock: Callable[[], float] = time.time,
                  migrations: Migrations = MIGRATIONS) -> None:
         self.state_dir = Path(state_dir)
+        self.robot_id = robot_id  # stamped on saved tables that name no robot
         self.main_path = self.state_dir / TABLES_NAME
         self.prev_path = self.state_dir / (TABLES_NAME + ".prev")
         self._on_event = on_event
@@ -172,13 +192,13 @@ class TableStore:
 
     # --- loading ---------------------------------------------------------------------------
 
-    def load(self, signature: Mapping[str, Any] | None = None) -> LoadResult:
+    def load(self, expected_signature: Mapping[str, Any] | None = None) -> LoadResult:
         """The newest usable tables: the current file, else the previous generation, else none.
 
         A damaged file is moved aside (event ``tables_corrupt``); falling back to the backup
         is event ``tables_backup_used``; finding neither usable after damage is
         ``tables_fresh``.  A file that is intact but newer than this robotd, or learned with
-        another ``signature``, raises :class:`IncompatibleTableError` and stays untouched.
+        another ``expected_signature``, raises :class:`IncompatibleTableError` and stays untouched.
         """
         self._ensure_dir()
         self._remove_stale_temps()
@@ -187,29 +207,35 @@ class TableStore:
         for path in (self.main_path, self.prev_path):
             if not path.exists():
                 continue
+            data = read_bytes(path)
             try:
-                loaded = decode(read_bytes(path), str(path), self._migrations)
+                loaded = decode(data, str(path), self._migrations)
             except CorruptTableError as exc:
+                self._generation = max(self._generation, peek_generation(data) or 0)
                 moved = move_aside(path, "corrupt", self._wall())
                 log.warning("%s; moved it aside to %s", exc, moved.name)
                 self._emit(events, "tables_corrupt",
-                           {"file": str(path), "error": str(exc), "moved_to": str(moved)})
+                           {"message": f"{exc}; moved aside to {moved.name}",
+                            "file": str(path), "error": str(exc), "moved_to": str(moved)})
                 continue
-            if signature is not None:
-                check_signature(signature, loaded.tables.signature, str(path))
+            if expected_signature is not None:
+                check_signature(expected_signature, loaded.tables.signature, str(path))
             if path == self.prev_path:
                 reason = ("the current file is missing" if main_missing
                           else "the current file was damaged")
                 log.warning("loaded the previous generation %s (%s)", path, reason)
                 self._emit(events, "tables_backup_used",
-                           {"file": str(path), "generation": loaded.header.generation,
+                           {"message": f"loaded the previous generation "
+                                       f"{loaded.header.generation} from {path.name}: {reason}",
+                            "file": str(path), "generation": loaded.header.generation,
                             "reason": reason})
             self._generation = max(self._generation, loaded.header.generation)
             self._created_s = loaded.header.created_s
             return LoadResult(file=loaded, events=events)
         if events:
             self._emit(events, "tables_fresh",
-                       {"reason": "no usable tables file; starting with fresh tables"})
+                       {"message": "no usable tables file; starting with fresh tables",
+                        "reason": "no usable tables file"})
         return LoadResult(file=None, events=events)
 
     def read_current(self) -> tuple[TableFile, bytes, bool]:
@@ -231,6 +257,10 @@ class TableStore:
         if problems:
             raise CorruptTableError("; ".join(problems))
         raise TableError(f"{self.state_dir}: no tables file ({TABLES_NAME}) to export")
+
+    def read_bytes(self) -> bytes:
+        """The bytes of the newest intact file (for the control command ``export``)."""
+        return self.read_current()[1]
 
     def _remove_stale_temps(self) -> None:
         # Left by a save that was killed before its rename: never a published generation.
@@ -255,6 +285,8 @@ class TableStore:
         current_ok = self._check_current(events, notify)
         generation = self._generation + 1
         created_s = now_s if self._created_s is None else self._created_s
+        if not tables.robot_id and self.robot_id:
+            tables = dataclasses.replace(tables, robot_id=self.robot_id)
         data = encode(tables, generation=generation, created_s=created_s, saved_s=now_s)
         tmp = self.main_path.with_name(self.main_path.name + ".tmp")
         prev_tmp = self.prev_path.with_name(self.prev_path.name + ".tmp")
@@ -286,14 +318,16 @@ class TableStore:
         """
         if not self.main_path.exists():
             return False
+        data = read_bytes(self.main_path)
         try:
-            header = read_header(read_bytes(self.main_path), str(self.main_path),
-                                 self._migrations)
+            header = read_header(data, str(self.main_path), self._migrations)
         except (CorruptTableError, IncompatibleTableError) as exc:
+            self._generation = max(self._generation, peek_generation(data) or 0)
             tag = "corrupt" if isinstance(exc, CorruptTableError) else "incompatible"
             moved = move_aside(self.main_path, tag, self._wall())
             log.warning("%s; moved it aside to %s before saving", exc, moved.name)
-            detail = {"file": str(self.main_path), "error": str(exc), "moved_to": str(moved)}
+            detail = {"message": f"{exc}; moved aside to {moved.name} before saving",
+                      "file": str(self.main_path), "error": str(exc), "moved_to": str(moved)}
             if notify:
                 self._emit(events, "tables_corrupt", detail)
             else:

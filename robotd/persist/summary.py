@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from robotd.persist.format import TableFile
+from robotd.persist.plain import key_path
 from robotd.persist.schema import iter_ltm, iter_q
 
 
@@ -56,7 +57,7 @@ def file_summary(loaded: TableFile) -> dict[str, Any]:
                       "body_crc32": f"{header.body_crc32:08x}"},
         "signature_sha256": header.signature_digest.hex(),
         "signature": tables.signature,
-        "learners": {name: learner_counts(state, f"tables.{name}")
+        "learners": {name: learner_counts(state, key_path("tables", name))
                      for name, state in tables.tables.items()},
         "plan": plan_counts(tables.plan),
         "history": tables.history,

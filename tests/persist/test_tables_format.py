@@ -1,0 +1,297 @@
+"""The file format: round trips, the byte layout, and every kind of bad file."""
+
+from __future__ import annotations
+
+import random
+import struct
+import zlib
+
+import msgpack
+import pytest
+
+from robotd.errors import TableError
+from robotd.persist import (
+    MAGIC,
+    CorruptTableError,
+    IncompatibleTableError,
+    Migrations,
+    TableSet,
+    decode,
+    encode,
+    read_file,
+    signature_digest,
+)
+from robotd.persist.format import _HEADER, HEADER_BYTES, MAX_FILE_BYTES
+
+from .tables_helpers import SIGNATURE, make_tables, plain, rewrite_header
+
+
+def _encode(tables: TableSet | None = None, generation: int = 7) -> bytes:
+    return encode(tables or make_tables(), generation=generation, created_s=1000.5,
+                  saved_s=2000.25)
+
+
+def test_round_trip_keeps_everything_with_tuples_as_lists() -> None:
+    tables = make_tables(3)
+    loaded = decode(_encode(tables), "t.rbt")
+    assert loaded.tables.tables == plain(tables.tables)
+    assert loaded.tables.plan == plain(tables.plan)
+    assert loaded.tables.signature == SIGNATURE
+    assert loaded.tables.robot_id == "robot-a"
+    assert loaded.header.generation == 7
+    assert loaded.header.created_s == 1000.5
+    assert loaded.header.saved_s == 2000.25
+    assert loaded.migrated_from is None
+
+
+def test_byte_layout_is_little_endian_with_explicit_widths() -> None:
+    data = _encode()
+    assert data[:8] == MAGIC == b"\x89RBT\r\n\x1a\n"
+    assert HEADER_BYTES == 100 == _HEADER.size
+    version, header_bytes, flags, generation = struct.unpack_from("<HHIQ", data, 8)
+    assert (version, header_bytes, flags, generation) == (1, 100, 0, 7)
+    created, saved, meta_len, body_len, meta_crc, body_crc = struct.unpack_from(
+        "<ddQQII", data, 24)
+    assert (created, saved) == (1000.5, 2000.25)
+    assert len(data) == 100 + meta_len + body_len
+    assert zlib.crc32(data[100:100 + meta_len]) == meta_crc
+    assert zlib.crc32(data[100 + meta_len:]) == body_crc
+    assert data[64:96] == signature_digest(SIGNATURE)
+    assert struct.unpack_from("<I", data, 96)[0] == zlib.crc32(data[:96])
+    meta = msgpack.unpackb(data[100:100 + meta_len])
+    assert meta["robot"] == "robot-a"
+    assert meta["learners"]["approach"] == {"kind": "spql", "n_actions": 5,
+                                            "params": {"alpha": 0.1, "gamma": 0.95,
+                                                       "epsilon": 0.1}}
+
+
+def test_the_same_tables_encode_to_the_same_bytes() -> None:
+    # Deterministic output: diffing two exports with cmp works, and nothing depends on
+    # the platform (no native widths, no hash order).
+    assert _encode(make_tables(1)) == _encode(make_tables(1))
+
+
+def test_numpy_like_values_become_plain() -> None:
+    class FakeFloat32:
+        def tolist(self) -> float:
+            return 0.25
+
+    tables = make_tables()
+    tables.tables["approach"]["q"][0][1][0] = FakeFloat32()
+    loaded = decode(_encode(tables), "t.rbt")
+    assert loaded.tables.tables["approach"]["q"][0][1][0] == 0.25
+
+
+@pytest.mark.parametrize("bad", [{1, 2}, object(), 2**70])
+def test_unencodable_values_are_a_table_error(bad: object) -> None:
+    tables = make_tables()
+    tables.tables["approach"]["extra"] = bad
+    with pytest.raises(TableError, match="cannot encode"):
+        _encode(tables)
+
+
+def test_malformed_learner_state_is_refused_when_writing() -> None:
+    tables = make_tables()
+    tables.tables["approach"]["q"][0][2] = [1, 2]  # 2 visit counts for 5 actions
+    with pytest.raises(TableError, match=r"tables\.approach\.q\[0\]"):
+        _encode(tables)
+
+
+def test_empty_file() -> None:
+    with pytest.raises(CorruptTableError, match=r"^t\.rbt: empty file"):
+        decode(b"", "t.rbt")
+
+
+@pytest.mark.parametrize("data", [b"PK\x03\x04" + bytes(200), b"hello world, not tables",
+                                  b"\x89PNG\r\n\x1a\n" + bytes(100)])
+def test_wrong_magic(data: bytes) -> None:
+    with pytest.raises(CorruptTableError, match="not a robotd tables file"):
+        decode(data, "t.rbt")
+
+
+def test_every_truncation_is_detected() -> None:
+    data = _encode(make_tables(n_states=3, n_edges=4))
+    for cut in range(len(data)):
+        with pytest.raises(CorruptTableError, match=r"^t\.rbt: (truncated|empty)"):
+            decode(data[:cut], "t.rbt")
+
+
+def test_every_single_bit_flip_is_detected() -> None:
+    data = bytearray(_encode(make_tables(n_states=3, n_edges=4)))
+    rng = random.Random(0)
+    for offset in range(len(data)):
+        flipped = bytearray(data)
+        flipped[offset] ^= 1 << rng.randrange(8)
+        with pytest.raises(TableError, match=r"^t\.rbt: "):
+            decode(bytes(flipped), "t.rbt")
+
+
+def test_body_damage_is_named() -> None:
+    data = bytearray(_encode())
+    data[-5] ^= 0x40
+    with pytest.raises(CorruptTableError, match="body checksum mismatch"):
+        decode(bytes(data), "t.rbt")
+
+
+def test_trailing_bytes_are_refused() -> None:
+    with pytest.raises(CorruptTableError, match="3 unexpected bytes after the end"):
+        decode(_encode() + b"abc", "t.rbt")
+
+
+def test_newer_version_is_incompatible_not_corrupt() -> None:
+    data = rewrite_header(_encode(), version=2)
+    with pytest.raises(IncompatibleTableError,
+                       match=r"format version 2 is newer than this robotd reads \(up to 1\)"):
+        decode(data, "t.rbt")
+
+
+def test_unknown_flags_are_incompatible() -> None:
+    with pytest.raises(IncompatibleTableError, match="flags 0x4"):
+        decode(rewrite_header(_encode(), flags=4), "t.rbt")
+
+
+@pytest.mark.parametrize("field", ["meta_bytes", "body_bytes"])
+@pytest.mark.parametrize("value", [2**63, 2**64 - 1, MAX_FILE_BYTES * 4])
+def test_huge_length_fields_are_checked_against_the_file_size(field: str, value: int) -> None:
+    data = rewrite_header(_encode(), **{field: value})
+    with pytest.raises(CorruptTableError, match="truncated: the header announces"):
+        decode(data, "t.rbt")
+
+
+@pytest.mark.parametrize("header_bytes", [0, 12, 99, 5000, 65535])
+def test_bad_header_size(header_bytes: int) -> None:
+    data = bytearray(_encode())
+    struct.pack_into("<H", data, 10, header_bytes)
+    with pytest.raises(CorruptTableError, match=r"t\.rbt: (damaged header|truncated)"):
+        decode(bytes(data), "t.rbt")
+
+
+def test_signature_digest_must_match() -> None:
+    data = rewrite_header(_encode(), digest=bytes(32))
+    with pytest.raises(CorruptTableError, match="signature does not match its digest"):
+        decode(data, "t.rbt")
+
+
+def _frame(meta: object, body: object) -> bytes:
+    """A file with valid checksums around arbitrary meta and body maps."""
+    meta_b = msgpack.packb(meta, use_bin_type=True)
+    body_b = msgpack.packb(body, use_bin_type=True)
+    header = _HEADER.pack(MAGIC, 1, HEADER_BYTES, 0, 1, 0.0, 0.0, len(meta_b), len(body_b),
+                          zlib.crc32(meta_b), zlib.crc32(body_b),
+                          signature_digest(SIGNATURE), 0)[:-4]
+    return header + struct.pack("<I", zlib.crc32(header)) + meta_b + body_b
+
+
+GOOD_META = {"robot": "r", "signature": SIGNATURE, "learners": {}, "history": []}
+
+
+@pytest.mark.parametrize(("meta", "body", "message"), [
+    ([1, 2], {"tables": {}, "plan": {}}, "the meta must be a map"),
+    ({**GOOD_META, "robot": 3}, {"tables": {}, "plan": {}}, "meta.robot"),
+    (GOOD_META, {"plan": {}}, "body.tables"),
+    (GOOD_META, {"tables": {}, "plan": []}, "the plan must be a map"),
+    (GOOD_META, {"tables": {"a": 3}, "plan": {}}, "tables.a: a learner state must be a map"),
+    (GOOD_META, {"tables": {"a": {"q": [[1, [0.5], [1]], [1, [0.1], [2]]]}}, "plan": {}},
+     "appears twice"),
+    (GOOD_META, {"tables": {"a": {"ltm": [[1, -1, 2, 0.5, 1]]}}, "plan": {}},
+     "out of range"),
+    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": 1, "action_pattern": 2, "count": -1}]}},
+     "count"),
+    (GOOD_META, {"tables": {}, "plan": {}, "x": msgpack.ExtType(5, b"ab")},
+     "unexpected value of type ExtType"),
+])
+def test_intact_frames_with_malformed_contents(meta: object, body: object,
+                                               message: str) -> None:
+    with pytest.raises(CorruptTableError, match=message):
+        decode(_frame(meta, body), "t.rbt")
+
+
+def test_non_string_map_keys_are_refused() -> None:
+    body = msgpack.packb({"tables": {}, "plan": {}, 1: 2}, use_bin_type=True)
+    meta = msgpack.packb(GOOD_META, use_bin_type=True)
+    header = _HEADER.pack(MAGIC, 1, HEADER_BYTES, 0, 1, 0.0, 0.0, len(meta), len(body),
+                          zlib.crc32(meta), zlib.crc32(body), signature_digest(SIGNATURE),
+                          0)[:-4]
+    data = header + struct.pack("<I", zlib.crc32(header)) + meta + body
+    with pytest.raises(CorruptTableError, match="body is not valid msgpack"):
+        decode(data, "t.rbt")
+
+
+def test_deep_nesting_is_refused_without_recursion_errors() -> None:
+    deep: object = []
+    for _ in range(500):
+        deep = [deep]
+    with pytest.raises(CorruptTableError):
+        decode(_frame(GOOD_META, {"tables": {}, "plan": {}, "x": deep}), "t.rbt")
+
+
+def test_read_file_names_the_path(tmp_path) -> None:
+    path = tmp_path / "tables.rbt"
+    path.write_bytes(_encode())
+    assert read_file(path).source == str(path)
+    path.write_bytes(b"")
+    with pytest.raises(CorruptTableError, match=f"^{path}: empty file"):
+        read_file(path)
+    with pytest.raises(TableError, match="cannot read: No such file"):
+        read_file(tmp_path / "missing.rbt")
+    with pytest.raises(TableError, match="is a directory"):
+        read_file(tmp_path)
+
+
+# --- migrations -------------------------------------------------------------------------------
+
+
+def test_an_older_version_is_migrated_through_the_registry() -> None:
+    # A test-only version 2 that renames the plan; version 1 files are brought up to it.
+    registry = Migrations(current_version=2)
+
+    @registry.register(from_version=1)
+    def _v1_to_v2(document):
+        body = dict(document["body"])
+        body["plan"] = {f"v2_{name}": nodes for name, nodes in body["plan"].items()}
+        return {"meta": document["meta"], "body": body}
+
+    loaded = decode(_encode(), "t.rbt", registry)
+    assert loaded.migrated_from == 1
+    assert set(loaded.tables.plan) == {"v2_pbig", "v2_charge"}
+    assert loaded.header.format_version == 1
+
+
+def test_a_version_without_migration_is_refused() -> None:
+    registry = Migrations(current_version=3)
+
+    @registry.register(from_version=2)
+    def _v2_to_v3(document):
+        return document
+
+    with pytest.raises(IncompatibleTableError, match="older than this robotd can migrate"):
+        decode(_encode(), "t.rbt", registry)
+
+
+def test_a_failing_migration_is_a_clear_error() -> None:
+    registry = Migrations(current_version=2)
+
+    @registry.register(from_version=1)
+    def _broken(document):
+        return document["meta"]["no such key"]
+
+    with pytest.raises(IncompatibleTableError, match="cannot migrate from format version 1"):
+        decode(_encode(), "t.rbt", registry)
+
+
+def test_a_migration_must_produce_a_valid_document() -> None:
+    registry = Migrations(current_version=2)
+    registry.register(from_version=1)(lambda document: {"meta": document["meta"], "body": {}})
+    with pytest.raises(CorruptTableError, match=r"t\.rbt \(migrated\): body.tables"):
+        decode(_encode(), "t.rbt", registry)
+
+
+def test_registering_migrations_is_checked() -> None:
+    registry = Migrations(current_version=2)
+    registry.register(from_version=1)(lambda d: d)
+    with pytest.raises(ValueError, match="already registered"):
+        registry.register(from_version=1)
+    with pytest.raises(ValueError, match="must start at a version"):
+        registry.register(from_version=2)
+    with pytest.raises(ValueError):
+        Migrations(current_version=0)

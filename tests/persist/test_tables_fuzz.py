@@ -1,0 +1,112 @@
+"""Property tests: whatever bytes the loader is given, it raises TableError or succeeds."""
+
+from __future__ import annotations
+
+import struct
+import zlib
+
+import msgpack
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from robotd.errors import TableError
+from robotd.persist import MAGIC, decode, encode, signature_digest
+from robotd.persist.format import _HEADER, HEADER_BYTES
+
+from .tables_helpers import SIGNATURE, make_tables
+
+VALID = encode(make_tables(n_states=3, n_edges=4), generation=1, created_s=0.0, saved_s=0.0)
+# Cheap examples (raw bytes) run many times; structured ones cost ~10 ms each to generate.
+MANY = settings(max_examples=1000, deadline=None)
+FAST = settings(max_examples=120, deadline=None,
+                suppress_health_check=[HealthCheck.too_slow])
+
+
+def _decode_or_table_error(data: bytes) -> None:
+    try:
+        decode(data, "fuzz.rbt")
+    except TableError as exc:
+        message = str(exc)
+        assert message.startswith("fuzz.rbt"), message
+        assert "\n" not in message
+
+
+@MANY
+@given(st.binary(max_size=2048))
+def test_arbitrary_bytes(data: bytes) -> None:
+    _decode_or_table_error(data)
+
+
+@MANY
+@given(st.binary(max_size=512))
+def test_arbitrary_bytes_after_the_magic(tail: bytes) -> None:
+    _decode_or_table_error(MAGIC + tail)
+
+
+@MANY
+@given(st.integers(0, len(VALID) - 1), st.binary(min_size=1, max_size=16),
+       st.sampled_from(["overwrite", "insert", "delete"]))
+def test_damaged_valid_files(offset: int, patch: bytes, how: str) -> None:
+    if how == "overwrite":
+        data = VALID[:offset] + patch + VALID[offset + len(patch):]
+    elif how == "insert":
+        data = VALID[:offset] + patch + VALID[offset:]
+    else:
+        data = VALID[:offset] + VALID[offset + len(patch):]
+    if data == VALID:
+        return
+    try:
+        decode(data, "fuzz.rbt")
+    except TableError:
+        return
+    raise AssertionError("a damaged file was accepted")
+
+
+plain_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-(2**63), 2**64 - 1)
+    | st.floats(allow_nan=True) | st.text(max_size=8) | st.binary(max_size=8),
+    lambda children: st.lists(children, max_size=4)
+    | st.dictionaries(st.text(max_size=6), children, max_size=4),
+    max_leaves=10)
+
+bodies = st.fixed_dictionaries(
+    {"tables": st.dictionaries(st.text(max_size=4), plain_values, max_size=3)
+     | plain_values,
+     "plan": st.dictionaries(st.text(max_size=4), plain_values, max_size=3) | plain_values})
+
+
+@FAST
+@given(bodies, plain_values)
+def test_intact_frames_with_arbitrary_contents(body, meta_extra) -> None:
+    # Checksums are right, so only the content checks stand between msgpack and the caller.
+    meta = {"robot": "r", "signature": SIGNATURE, "learners": {}, "history": [],
+            "extra": meta_extra}
+    meta_b = msgpack.packb(meta, use_bin_type=True)
+    body_b = msgpack.packb(body, use_bin_type=True)
+    header = _HEADER.pack(MAGIC, 1, HEADER_BYTES, 0, 1, 0.0, 0.0, len(meta_b), len(body_b),
+                          zlib.crc32(meta_b), zlib.crc32(body_b),
+                          signature_digest(SIGNATURE), 0)[:-4]
+    _decode_or_table_error(header + struct.pack("<I", zlib.crc32(header)) + meta_b + body_b)
+
+
+scalars = (st.none() | st.booleans() | st.integers(-2, 5) | st.floats() | st.text(max_size=2))
+states = scalars | st.lists(scalars, max_size=3)
+learner_like = st.fixed_dictionaries({
+    "kind": st.sampled_from(["spql", "q"]) | scalars,
+    "n_actions": st.integers(-1, 4) | scalars,
+    "q": st.lists(st.lists(states | st.lists(scalars, max_size=4), max_size=4), max_size=4)
+    | scalars,
+    "ltm": st.lists(st.lists(states, min_size=5, max_size=5), max_size=4) | scalars,
+})
+
+
+@FAST
+@given(st.dictionaries(st.text(max_size=3), learner_like, max_size=2))
+def test_intact_frames_with_learner_shaped_garbage(tables) -> None:
+    meta = {"robot": "r", "signature": SIGNATURE, "learners": {}, "history": []}
+    meta_b = msgpack.packb(meta, use_bin_type=True)
+    body_b = msgpack.packb({"tables": tables, "plan": {}}, use_bin_type=True)
+    header = _HEADER.pack(MAGIC, 1, HEADER_BYTES, 0, 1, 0.0, 0.0, len(meta_b), len(body_b),
+                          zlib.crc32(meta_b), zlib.crc32(body_b),
+                          signature_digest(SIGNATURE), 0)[:-4]
+    _decode_or_table_error(header + struct.pack("<I", zlib.crc32(header)) + meta_b + body_b)

@@ -1,0 +1,296 @@
+"""TableStore: generations, the backup, damaged files moved aside, refusals, the lock."""
+
+from __future__ import annotations
+
+import errno
+import os
+
+import pytest
+
+from robotd.errors import TableError
+from robotd.persist import (
+    IncompatibleTableError,
+    SignatureMismatchError,
+    StateDirLockedError,
+    TableStore,
+)
+
+from .tables_helpers import SIGNATURE, make_tables, plain, rewrite_header
+
+
+class Events:
+    def __init__(self) -> None:
+        self.seen: list[tuple[str, dict]] = []
+
+    def __call__(self, kind: str, detail: dict) -> None:
+        self.seen.append((kind, detail))
+
+    @property
+    def kinds(self) -> list[str]:
+        return [kind for kind, _ in self.seen]
+
+
+def _names(folder) -> list[str]:
+    return sorted(os.listdir(folder))
+
+
+def test_a_missing_state_dir_is_created_and_starts_fresh(tmp_path) -> None:
+    store = TableStore(tmp_path / "a" / "b")
+    result = store.load()
+    assert result.file is None and result.tables is None and result.events == []
+    assert (tmp_path / "a" / "b").is_dir()
+
+
+def test_generations_and_the_backup(tmp_path) -> None:
+    store = TableStore(tmp_path)
+    first = store.save(make_tables(1))
+    second = store.save(make_tables(2))
+    assert (first.generation, second.generation) == (1, 2)
+    assert _names(tmp_path) == ["tables.rbt", "tables.rbt.prev"]
+    loaded = TableStore(tmp_path).load(expected_signature=SIGNATURE)
+    assert loaded.file.header.generation == 2
+    assert loaded.tables.tables == plain(make_tables(2).tables)
+    assert loaded.path == str(tmp_path / "tables.rbt")
+    # The backup is exactly the previous generation.
+    os.replace(tmp_path / "tables.rbt.prev", tmp_path / "tables.rbt")
+    assert TableStore(tmp_path).load().tables.tables == plain(make_tables(1).tables)
+
+
+def test_created_time_is_kept_and_generation_continues_across_stores(tmp_path) -> None:
+    clock = iter([100.0, 200.0, 300.0])
+    TableStore(tmp_path, wall_clock=lambda: next(clock)).save(make_tables())
+    store = TableStore(tmp_path, wall_clock=lambda: next(clock))
+    store.save(make_tables())  # no load first: the generation is read from the disk
+    header = TableStore(tmp_path).load().file.header
+    assert (header.generation, header.created_s, header.saved_s) == (2, 100.0, 200.0)
+
+
+def test_robot_id_is_stamped_when_the_tables_name_none(tmp_path) -> None:
+    store = TableStore(tmp_path, robot_id="robot-b")
+    store.save(make_tables(robot_id=""))
+    assert store.load().tables.robot_id == "robot-b"
+    store.save(make_tables(robot_id="robot-a"))
+    assert store.load().tables.robot_id == "robot-a"
+
+
+def test_a_damaged_main_file_falls_back_to_the_backup_and_is_kept(tmp_path) -> None:
+    store = TableStore(tmp_path)
+    store.save(make_tables(1))
+    store.save(make_tables(2))
+    damaged = bytearray((tmp_path / "tables.rbt").read_bytes())
+    damaged[-3] ^= 0xFF
+    (tmp_path / "tables.rbt").write_bytes(damaged)
+    events = Events()
+    result = TableStore(tmp_path, on_event=events, wall_clock=lambda: 0.0).load()
+    assert result.file.header.generation == 1
+    assert result.used_backup
+    assert events.kinds == ["tables_corrupt", "tables_backup_used"]
+    assert result.events == events.seen
+    _, detail = events.seen[0]
+    assert "body checksum mismatch" in detail["error"]
+    assert detail["moved_to"].endswith("tables.rbt.corrupt-19700101T000000Z")
+    assert "message" in detail and "\n" not in detail["message"]
+    # Never deleted: the damaged bytes are where the event says.
+    assert (tmp_path / "tables.rbt.corrupt-19700101T000000Z").read_bytes() == damaged
+    assert _names(tmp_path) == ["tables.rbt.corrupt-19700101T000000Z", "tables.rbt.prev"]
+
+
+def test_the_next_save_after_a_fallback_keeps_the_good_backup(tmp_path) -> None:
+    store = TableStore(tmp_path)
+    store.save(make_tables(1))
+    store.save(make_tables(2))
+    damaged = bytearray((tmp_path / "tables.rbt").read_bytes())
+    damaged[-1] ^= 1  # the header is intact: its generation is known and not reused
+    (tmp_path / "tables.rbt").write_bytes(damaged)
+    store = TableStore(tmp_path)
+    assert store.load().file.header.generation == 1
+    store.save(make_tables(3))
+    assert store.load().file.header.generation == 3
+    os.replace(tmp_path / "tables.rbt.prev", tmp_path / "tables.rbt")
+    assert TableStore(tmp_path).load().tables.tables == plain(make_tables(1).tables)
+
+
+def test_both_damaged_starts_fresh_and_keeps_both(tmp_path) -> None:
+    (tmp_path / "tables.rbt").write_bytes(b"")
+    (tmp_path / "tables.rbt.prev").write_bytes(b"\x89RBT\r\n\x1a\nxx")
+    events = Events()
+    result = TableStore(tmp_path, on_event=events, wall_clock=lambda: 0.0).load()
+    assert result.file is None
+    assert events.kinds == ["tables_corrupt", "tables_corrupt", "tables_fresh"]
+    assert _names(tmp_path) == ["tables.rbt.corrupt-19700101T000000Z",
+                                "tables.rbt.prev.corrupt-19700101T000000Z"]
+
+
+def test_moving_aside_never_overwrites_an_earlier_copy(tmp_path) -> None:
+    for content in (b"first", b"second", b"third"):
+        (tmp_path / "tables.rbt").write_bytes(content)
+        TableStore(tmp_path, wall_clock=lambda: 0.0).load()
+    stamp = "tables.rbt.corrupt-19700101T000000Z"
+    assert (tmp_path / stamp).read_bytes() == b"first"
+    assert (tmp_path / f"{stamp}-1").read_bytes() == b"second"
+    assert (tmp_path / f"{stamp}-2").read_bytes() == b"third"
+
+
+def test_a_missing_main_file_uses_the_backup(tmp_path) -> None:
+    store = TableStore(tmp_path)
+    store.save(make_tables(1))
+    store.save(make_tables(2))
+    (tmp_path / "tables.rbt").unlink()
+    events = Events()
+    result = TableStore(tmp_path, on_event=events).load()
+    assert result.file.header.generation == 1
+    assert events.seen[0][1]["reason"] == "the current file is missing"
+
+
+def test_another_signature_is_refused_and_nothing_moves(tmp_path) -> None:
+    TableStore(tmp_path).save(make_tables())
+    before = (tmp_path / "tables.rbt").read_bytes()
+    other = {**SIGNATURE, "states": {"gamma": 11, "delta": 12, "box_band": 4},
+             "actions": [*SIGNATURE["actions"], "moveB"]}
+    with pytest.raises(SignatureMismatchError) as info:
+        TableStore(tmp_path).load(expected_signature=other)
+    message = str(info.value)
+    assert message.startswith(str(tmp_path / "tables.rbt"))
+    assert "actions: ['moveB'] only here" in message
+    assert "states.gamma: 11 here, 12 in the file" in message
+    assert (tmp_path / "tables.rbt").read_bytes() == before
+    assert _names(tmp_path) == ["tables.rbt"]
+
+
+def test_a_newer_format_is_refused_and_nothing_moves(tmp_path) -> None:
+    TableStore(tmp_path).save(make_tables())
+    newer = rewrite_header((tmp_path / "tables.rbt").read_bytes(), version=9)
+    (tmp_path / "tables.rbt").write_bytes(newer)
+    with pytest.raises(IncompatibleTableError, match="format version 9 is newer"):
+        TableStore(tmp_path).load()
+    assert _names(tmp_path) == ["tables.rbt"]
+
+
+def test_save_moves_a_foreign_current_file_aside_instead_of_making_it_the_backup(
+        tmp_path) -> None:
+    store = TableStore(tmp_path, wall_clock=lambda: 0.0)
+    store.save(make_tables(1))
+    store.save(make_tables(2))
+    prev = (tmp_path / "tables.rbt.prev").read_bytes()
+    (tmp_path / "tables.rbt").write_bytes(b"bit rot")
+    result = store.save(make_tables(3))
+    assert [kind for kind, _ in result.events] == ["tables_corrupt"]
+    assert (tmp_path / "tables.rbt.prev").read_bytes() == prev
+    assert (tmp_path / "tables.rbt.corrupt-19700101T000000Z").read_bytes() == b"bit rot"
+    assert store.load().file.header.generation == 3
+
+
+def test_stale_temporary_files_are_removed_on_load(tmp_path) -> None:
+    TableStore(tmp_path).save(make_tables())
+    (tmp_path / "tables.rbt.tmp").write_bytes(b"half a save")
+    (tmp_path / "tables.rbt.prev.tmp").write_bytes(b"half a link")
+    TableStore(tmp_path).load()
+    assert _names(tmp_path) == ["tables.rbt"]
+
+
+def test_without_hard_links_the_backup_is_a_copy(tmp_path, monkeypatch) -> None:
+    def no_link(src, dst, **kw):
+        raise OSError(errno.EPERM, "Operation not permitted")
+
+    store = TableStore(tmp_path)
+    store.save(make_tables(1))
+    monkeypatch.setattr(os, "link", no_link)
+    store.save(make_tables(2))
+    (tmp_path / "tables.rbt").write_bytes(b"x")
+    result = TableStore(tmp_path, wall_clock=lambda: 0.0).load()  # move aside by rename
+    assert result.file.header.generation == 1
+    assert (tmp_path / "tables.rbt.corrupt-19700101T000000Z").read_bytes() == b"x"
+
+
+def test_a_failed_save_leaves_the_files_as_they_were(tmp_path, monkeypatch) -> None:
+    store = TableStore(tmp_path)
+    store.save(make_tables(1))
+    before = _names(tmp_path), (tmp_path / "tables.rbt").read_bytes()
+
+    def full_disk(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full_disk)
+    with pytest.raises(TableError, match="cannot save the tables: No space left on device"):
+        store.save(make_tables(2))
+    monkeypatch.undo()
+    assert (_names(tmp_path), (tmp_path / "tables.rbt").read_bytes()) == before
+    assert store.save(make_tables(2)).generation == 2
+
+
+def test_unencodable_tables_fail_before_touching_the_disk(tmp_path) -> None:
+    store = TableStore(tmp_path)
+    store.save(make_tables(1))
+    bad = make_tables(2)
+    bad.tables["approach"]["oops"] = {1, 2}
+    with pytest.raises(TableError, match="cannot encode"):
+        store.save(bad)
+    assert _names(tmp_path) == ["tables.rbt"]
+
+
+def test_check_writable(tmp_path, monkeypatch) -> None:
+    TableStore(tmp_path / "new").check_writable()
+    assert _names(tmp_path / "new") == []
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(TableError, match="not a directory"):
+        TableStore(tmp_path / "file").check_writable()
+    with pytest.raises(TableError, match="cannot create the state directory"):
+        TableStore(tmp_path / "file" / "sub").check_writable()
+    real_open = os.open
+
+    def read_only(path, flags, *args):
+        if str(path).endswith(".robotd-write-test"):
+            raise OSError(errno.EROFS, "Read-only file system")
+        return real_open(path, flags, *args)
+
+    monkeypatch.setattr(os, "open", read_only)
+    with pytest.raises(TableError, match="not writable: Read-only file system"):
+        TableStore(tmp_path / "new").check_writable()
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes to read-only directories")
+def test_check_writable_on_a_read_only_directory(tmp_path) -> None:
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o500)
+    try:
+        with pytest.raises(TableError, match="not writable"):
+            TableStore(folder).check_writable()
+    finally:
+        folder.chmod(0o700)
+
+
+def test_the_lock_is_exclusive_and_names_the_holder(tmp_path) -> None:
+    with TableStore(tmp_path) as first:
+        first.lock()
+        first.lock()  # idempotent
+        with pytest.raises(StateDirLockedError, match=f"pid {os.getpid()}"):
+            TableStore(tmp_path).lock()
+    second = TableStore(tmp_path)
+    second.lock()
+    second.close()
+    second.close()
+
+
+def test_read_current_moves_nothing(tmp_path) -> None:
+    store = TableStore(tmp_path)
+    store.save(make_tables(1))
+    store.save(make_tables(2))
+    loaded, data, from_backup = store.read_current()
+    assert (loaded.header.generation, from_backup) == (2, False)
+    assert data == (tmp_path / "tables.rbt").read_bytes() == store.read_bytes()
+    (tmp_path / "tables.rbt").write_bytes(b"junk")
+    loaded, _, from_backup = store.read_current()
+    assert (loaded.header.generation, from_backup) == (1, True)
+    assert _names(tmp_path) == ["tables.rbt", "tables.rbt.prev"]
+    (tmp_path / "tables.rbt.prev").write_bytes(b"")
+    with pytest.raises(TableError, match=r"wrong magic.*; .*empty file"):
+        store.read_current()
+
+
+def test_a_failing_event_callback_does_not_break_loading(tmp_path) -> None:
+    def broken(kind, detail):
+        raise RuntimeError("telemetry is down")
+
+    (tmp_path / "tables.rbt").write_bytes(b"junk")
+    assert TableStore(tmp_path, on_event=broken).load().file is None
