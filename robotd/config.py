@@ -336,23 +336,92 @@ class ActionsConfig:
 
 @dataclass(frozen=True)
 class LearnConfig:
-    """The learner of the action patterns and the DBMs, and its parameters."""
+    """The learner of the action patterns and of the DBMs, and its parameters.
+
+    ``learner = "hand"`` uses the hand-coded action patterns instead of learning them.  The
+    defaults are the recommended configuration (docs/learning.md says why); ``eta`` and
+    ``q_init`` left out mean the learner's own default for its variant.
+    """
 
     learner: Literal["spql", "q", "dyna", "hand"] = "spql"
     alpha: float = 0.1
     gamma: float = 0.95
     epsilon: float = 0.1
-    eta: float = 0.5
+    exploration: Literal["epsilon", "softmax"] = "epsilon"
+    temperature: float = 0.1
+    q_init: float | None = None
+    spql_variant: str = "path"
+    eta: float | None = None
     reward_threshold: float = 0.5
     max_ltm_edges: int = 20000
+    planning_steps: int = 10  # Dyna-Q's simulated backups per real step
 
     def __post_init__(self) -> None:
         _check(0 < self.alpha <= 1, "alpha", self.alpha, "must be in (0, 1]")
         _check(0 <= self.gamma <= 1, "gamma", self.gamma, "must be in [0, 1]")
         _check(0 <= self.epsilon <= 1, "epsilon", self.epsilon, "must be in [0, 1]")
-        _check(self.eta >= 0, "eta", self.eta, "must not be negative")
-        _check(self.max_ltm_edges >= 100, "max_ltm_edges", self.max_ltm_edges,
-               "must be at least 100")
+        _check(0 < self.temperature <= 100, "temperature", self.temperature,
+               "must be in (0, 100]")
+        _check(self.eta is None or 0 <= self.eta <= 100, "eta", self.eta,
+               "must be in [0, 100]")
+        _check(self.q_init is None or abs(self.q_init) <= 1e6, "q_init", self.q_init,
+               "must be within +-1e6")
+        _check(self.spql_variant.isidentifier(), "spql_variant", self.spql_variant,
+               "must be a variant name such as 'path' or 'paper'")
+        _check(100 <= self.max_ltm_edges <= 10_000_000, "max_ltm_edges", self.max_ltm_edges,
+               "must be in [100, 10000000]")
+        _check(0 <= self.planning_steps <= 1000, "planning_steps", self.planning_steps,
+               "must be in [0, 1000]")
+
+
+@dataclass(frozen=True)
+class AsmConfig:
+    """The action selection mechanism: perception filter geometry, pattern limits, gaze.
+
+    The perception filters of the PBIG task read the logical sensors' estimates: the robot is
+    *in position* when the box lies on its line of sight to the goal (bearings within
+    ``align_tol_deg``, the box nearer than the goal and within ``position_distance_m``), and
+    *facing* when, in position, the box is within ``face_tol_deg`` of straight ahead.
+    See docs/asm.md.
+    """
+
+    plan: Literal["designed", "pbig", "innate"] = "designed"  # the starting plan (asm/plans.py)
+    align_tol_deg: float = 8.0
+    face_tol_deg: float = 6.0
+    position_distance_m: float = 0.7
+    pattern_step_limit: int = 60  # primitive actions before a pattern gives up (failure)
+    gaze_dwell_s: float = 0.6  # how long the head looks at one object before the other
+    search_pan_speed_deg_s: float = 120.0
+    charged_fraction: float = 0.95  # the charging task is satisfied at this charge
+    # Eq. 1's drives and gains (see docs/asm.md for how they give hysteresis).
+    push_drive: float = 0.5  # the constant internal state of box pushing
+    battery_drive_gain: float = 1.6  # the battery drive at an empty battery
+    battery_low_fraction: float = 0.1  # the charge at which the battery drive is at its gain
+    inhibition_gain: float = 0.6  # I_il between the SBMs of one level
+    feedback_weight: float = 0.2  # w_i, the weight of the best DBM's value
+
+    def __post_init__(self) -> None:
+        _check(0 < self.align_tol_deg <= 45, "align_tol_deg", self.align_tol_deg,
+               "must be in (0, 45]")
+        _check(0 < self.face_tol_deg <= 45, "face_tol_deg", self.face_tol_deg,
+               "must be in (0, 45]")
+        _check(0 < self.position_distance_m <= 3, "position_distance_m",
+               self.position_distance_m, "must be in (0, 3]")
+        _check(1 <= self.pattern_step_limit <= 10000, "pattern_step_limit",
+               self.pattern_step_limit, "must be in [1, 10000]")
+        _check(0 < self.gaze_dwell_s <= 10, "gaze_dwell_s", self.gaze_dwell_s,
+               "must be in (0, 10]")
+        _check(0 < self.search_pan_speed_deg_s <= 1000, "search_pan_speed_deg_s",
+               self.search_pan_speed_deg_s, "must be in (0, 1000]")
+        _check(0 < self.charged_fraction <= 1, "charged_fraction", self.charged_fraction,
+               "must be in (0, 1]")
+        for name in ("push_drive", "battery_drive_gain", "inhibition_gain"):
+            value = getattr(self, name)
+            _check(0 <= value <= 10, name, value, "must be in [0, 10]")
+        _check(0 <= self.battery_low_fraction < 1, "battery_low_fraction",
+               self.battery_low_fraction, "must be in [0, 1)")
+        _check(0 <= self.feedback_weight < 1, "feedback_weight", self.feedback_weight,
+               "must be in [0, 1) (the feedback loop must converge)")
 
 
 @dataclass(frozen=True)
@@ -442,6 +511,7 @@ class Config:
     filter: FilterConfig = field(default_factory=FilterConfig)
     actions: ActionsConfig = field(default_factory=ActionsConfig)
     learn: LearnConfig = field(default_factory=LearnConfig)
+    asm: AsmConfig = field(default_factory=AsmConfig)
     run: RunConfig = field(default_factory=RunConfig)
     persist: PersistConfig = field(default_factory=PersistConfig)
     telemetry: TelemetryConfig = field(default_factory=TelemetryConfig)

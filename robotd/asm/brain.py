@@ -1,0 +1,293 @@
+"""The ASM as the daemon drives it: the reactive plan layer over the action pattern layer.
+
+Each tick: the percept -> perception filter values -> Eq. 1 (the task) -> Eq. 2 (the DBM)
+-> the action pattern layer performs the fired pattern -> a motor command.  Patterns change
+only at primitive boundaries, and a running pattern is only pre-empted when the task changes
+or when the stimulus that fired it has gone (for ``preempt_boundaries`` boundaries in a row):
+a reactive plan, not a flickering one.  Plan failures (III.B) start the plan learner.
+
+Learning happens in two places, both by SPQL by default: the learned action patterns' tuples
+(in the layer) and the PF -> pattern links behind the DBMs (:mod:`robotd.asm.plan_learning`).
+``state_dict()`` is everything learned as plain data; telemetry only reads the brain.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+from robotd.asm.drives import Drives
+from robotd.asm.filters import PerceptionFilter, all_filters
+from robotd.asm.gaze import GazeController
+from robotd.asm.layer import ActionPatternLayer, PatternStatus
+from robotd.asm.learners import make_learner
+from robotd.asm.motivation import DBM, SBM, ReactivePlan
+from robotd.asm.pattern import LearnedPattern
+from robotd.asm.pbig import CHARGE_PATTERNS, LEARNED_PBIG, PBIG_PATTERNS, build_patterns
+from robotd.asm.percept import Percept
+from robotd.asm.plan_learning import PlanLearner
+from robotd.asm.plans import build_plan
+from robotd.asm.primitives import PrimitiveSet
+from robotd.asm.types import MotorCommand, Observation
+from robotd.config import Config
+from robotd.errors import TableError
+from robotd.hal.bundle import Outcome
+from robotd.learn import LearnError
+from robotd.vision.statespace import bearing_states, state_space
+
+ALL_PATTERNS = (*PBIG_PATTERNS, *CHARGE_PATTERNS)
+PATTERN_STATE = "(box.bearing, goal.bearing, box.distance)"
+
+
+class AsmBrain:
+    """The two-layered action selection mechanism, learning online in ``learn`` mode."""
+
+    preempt_boundaries = 2
+
+    def __init__(self, config: Config, *, mode: str = "learn", learner: str | None = None,
+                 plan: str | None = None, seed: int | None = None) -> None:
+        self.config = config
+        self.mode = mode
+        asm = config.asm
+        self.learner_kind = learner or config.learn.learner
+        self.plan_kind = plan or asm.plan
+        seed = config.run.seed if seed is None else seed
+        self.primitives = PrimitiveSet.from_config(config.actions)
+        self.bearings = bearing_states(config.filter)
+        self.filters: dict[str, PerceptionFilter] = all_filters(asm)
+        learners = None
+        if self.learner_kind != "hand":
+            learners = {name: make_learner(config.learn, len(self.primitives),
+                                           seed=seed * 100 + i)
+                        for i, name in enumerate(LEARNED_PBIG)}
+        pt = config.pantilt
+        self.patterns = build_patterns(asm, self.bearings, pan_min_deg=pt.pan_min_deg,
+                                       pan_max_deg=pt.pan_max_deg,
+                                       tilt_deg=config.camera.tilt_deg, learners=learners)
+        gaze = GazeController(pan_min_deg=pt.pan_min_deg, pan_max_deg=pt.pan_max_deg,
+                              tilt_deg=config.camera.tilt_deg, dwell_s=asm.gaze_dwell_s)
+        self.layer = ActionPatternLayer(self.primitives, self.patterns, gaze,
+                                        learning=mode == "learn",
+                                        step_limit=asm.pattern_step_limit)
+        self.plan: ReactivePlan = build_plan(self.plan_kind, asm)  # type: ignore[arg-type]
+        plan_kind = "spql" if self.learner_kind == "hand" else self.learner_kind
+        self.plan_learner = PlanLearner(
+            make_learner(config.learn, len(ALL_PATTERNS), seed=seed * 100 + 99,
+                         kind=plan_kind),
+            ALL_PATTERNS, seed=seed * 100 + 98)
+        self.drives = Drives(asm)
+        self.task: SBM | None = None
+        self.fired_by: DBM | None = None  # None: fired by exploration (or nothing)
+        self.fired_pf: str | None = None  # the filter the pattern was fired in
+        self.fired_task: str | None = None
+        self._stale = 0
+        self._repeats: Counter[tuple[str, str]] = Counter()
+        self._last_percept: Percept | None = None
+        self._pf_values: dict[str, float] = {}
+        self._last_command = MotorCommand(0.0, 0.0, 0.0, config.camera.tilt_deg, "stop")
+        self.patterns_fired = 0
+        self.episodes = 0
+        self.outcomes: Counter[str] = Counter()
+        self._changes_base = 0
+        self.layer.begin_episode()
+
+    # --- the tick -----------------------------------------------------------------------------
+
+    def step(self, obs: Observation) -> MotorCommand:
+        """One tick of the ASM."""
+        percept = Percept.from_observation(obs)
+        self._last_percept = percept
+        values = {name: f.value(percept) for name, f in self.filters.items()}
+        self._pf_values = values
+        released = frozenset(n for n, f in self.filters.items() if values[n] >= f.threshold)
+        selection = self.plan.evaluate(self.drives.values(percept), values, released)
+        layer = self.layer
+        if layer.status is not PatternStatus.RUNNING or layer.at_boundary(percept.now_s):
+            self._decide(percept, selection.task, selection.dbm, released)
+        out = layer.tick(percept)
+        self._last_command = out.command
+        return out.command
+
+    def _task_pf(self, task: SBM, released: frozenset[str]) -> str | None:
+        """The filter naming the task's situation (the plan learner's state)."""
+        for name in (*task.filters, task.goal):
+            if name in released:
+                return name
+        return None
+
+    def _decide(self, percept: Percept, task: SBM, dbm: DBM | None,
+                released: frozenset[str]) -> None:
+        layer = self.layer
+        running = layer.status is PatternStatus.RUNNING
+        task_switched = self.task is not None and task.name != self.task.name
+        self.task = task
+        if running and not task_switched:
+            if self.fired_by is None:
+                return  # an exploration runs its fixed period
+            if dbm is self.fired_by or self.fired_by.pf in released:
+                self._stale = 0
+                return
+            self._stale += 1
+            if self._stale < self.preempt_boundaries:
+                return
+        self._stale = 0
+        self._finish_firing(percept, released)
+        if task.goal in released:
+            layer.idle(percept)  # the task is done; Eq. 1 will move on when the drives do
+            self.fired_by = None
+            return
+        task_pf = self._task_pf(task, released)
+        key = (dbm.pf, dbm.pattern) if dbm is not None else None
+        failure = self.plan_learner.failure(task, dbm, self._repeats[key] if key else 0)
+        if failure is None and dbm is not None:
+            self._fire(percept, dbm.pattern, dbm.pf, dbm, task)
+            return
+        task_released = [n for n in task.filters if n in released]
+        if not task_released or self.mode != "learn":
+            if dbm is not None:  # run mode keeps to the plan it has
+                self._fire(percept, dbm.pattern, dbm.pf, dbm, task)
+            else:
+                layer.idle(percept)
+                self.fired_by = None
+            return
+        self.plan_learner.failures[failure or "no_match"] += 1
+        avoid = dbm.pattern if failure == "repeated" and dbm is not None else None
+        if failure == "repeated" and key is not None:
+            self._repeats[key] = 0
+        pf, pattern = self.plan_learner.explore(task_released, avoid=avoid)
+        del task_pf
+        self._fire(percept, pattern, pf, None, task)
+
+    def _fire(self, percept: Percept, pattern: str, pf: str, dbm: DBM | None,
+              task: SBM) -> None:
+        self.layer.fire(pattern, percept)
+        self.fired_by = dbm
+        self.fired_pf = pf
+        self.fired_task = task.name
+        self.patterns_fired += 1
+        if dbm is not None:
+            self._repeats[(dbm.pf, dbm.pattern)] += 1
+
+    def _finish_firing(self, percept: Percept, released: frozenset[str]) -> None:
+        """A firing ends: the plan learner's step 4 (past PF, pattern -> current PF)."""
+        if self.fired_pf is None or self.layer.active is None or self.fired_task is None:
+            return
+        sbm = self.plan.sbm(self.fired_task)
+        current = self._task_pf(sbm, released)
+        done = sbm.goal in released
+        if done:
+            self._repeats.clear()
+        if self.mode == "learn" and current is not None:
+            self.plan_learner.observe(sbm, self.fired_pf, self.layer.active, current, done)
+        self.fired_pf = None
+
+    # --- episodes -----------------------------------------------------------------------------
+
+    def end_episode(self, outcome: Outcome) -> None:
+        """Reward the last pattern on success; discard the trial's learning on an escape."""
+        keep = outcome is not Outcome.ESCAPE
+        percept = self._last_percept
+        if percept is not None and outcome is Outcome.SUCCESS:
+            percept = Percept(percept.now_s, percept.objects, percept.battery, percept.charging,
+                              percept.pan_deg, box_in_goal=True)
+        if percept is not None and keep:
+            released = frozenset(n for n, f in self.filters.items()
+                                 if f.value(percept) >= f.threshold)
+            self._finish_firing(percept, released)
+        self.layer.end_episode(keep, percept if keep else None)
+        self.outcomes[outcome.value] += 1
+        self.episodes += 1
+        self.reset()
+        self.layer.begin_episode()
+
+    def reset(self) -> None:
+        """Forget the episode in progress (not what was learned)."""
+        self.layer.reset()
+        self.drives.reset()
+        self.task = None
+        self.fired_by = None
+        self.fired_pf = None
+        self.fired_task = None
+        self._stale = 0
+        self._repeats.clear()
+
+    def set_mode(self, mode: str) -> None:
+        """``learn`` or ``run``."""
+        if mode not in ("learn", "run"):
+            raise ValueError(f"mode must be 'learn' or 'run', got {mode!r}")
+        self.mode = mode
+        self.layer.learning = mode == "learn"
+
+    # --- what was learned ---------------------------------------------------------------------
+
+    def learned_patterns(self) -> dict[str, LearnedPattern]:
+        """The action patterns that have tables."""
+        return {n: p for n, p in self.patterns.items() if isinstance(p, LearnedPattern)}
+
+    def changes(self) -> int:
+        """Grows with every learning update (for debounced saving)."""
+        total = self._changes_base + self.plan_learner.changes
+        for pattern in self.learned_patterns().values():
+            total += pattern.learner.n_steps
+        return total
+
+    def state_dict(self) -> dict[str, Any]:
+        """Tables (one learner per learned pattern, one for the plan) and the plan."""
+        tables = {name: p.learner.state_dict() for name, p in self.learned_patterns().items()}
+        tables["plan"] = self.plan_learner.learner.state_dict()
+        return {"tables": tables, "plan": self.plan.to_plain()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore learned tables and the plan (what is missing keeps its current value)."""
+        try:
+            tables = state.get("tables", {})
+            for name, pattern in self.learned_patterns().items():
+                if name in tables:
+                    pattern.learner.load_state_dict(tables[name])
+            if "plan" in tables:
+                self.plan_learner.learner.load_state_dict(tables["plan"])
+            if "plan" in state:
+                self.plan = ReactivePlan.from_plain(state["plan"])
+        except (LearnError, KeyError, TypeError, ValueError) as exc:
+            raise TableError(f"the tables do not fit this robot's ASM: {exc}") from None
+        self._changes_base += 1
+
+    def signature(self) -> dict[str, Any]:
+        """The state and action spaces the tables are learned in."""
+        labels = tuple(self.config.vision.objects)
+        return {
+            "state_space": state_space(self.config.filter, labels).as_dict(),
+            "pattern_state": PATTERN_STATE,
+            "primitives": self.primitives.signature(),
+            "patterns": list(ALL_PATTERNS),
+            "filters": sorted(self.filters),
+        }
+
+    def telemetry(self) -> dict[str, dict[str, Any]]:
+        """The ``asm`` and ``learn`` topics' fields."""
+        dbm = self.fired_by
+        asm = {
+            "sbm": {s.name: round(s.value, 4) for s in self.plan.sbms},
+            "task": self.task.name if self.task else None,
+            "dbm": None if dbm is None else {"pf": dbm.pf, "action_pattern": dbm.pattern,
+                                             "value": round(dbm.value, 4)},
+            "exploring": self.fired_by is None and self.layer.active is not None,
+            "action_pattern": self.layer.active,
+            "status": self.layer.status.value,
+            "primitive": self._last_command.action,
+            "pf": {k: v for k, v in self._pf_values.items() if v > 0},
+        }
+        learn = {
+            "mode": self.mode,
+            "learner": self.learner_kind,
+            "episodes": self.episodes,
+            "outcomes": dict(self.outcomes),
+            "steps": dict(self.layer.steps),
+            "patterns_fired": self.patterns_fired,
+            "table_states": {n: p.table_size() for n, p in self.learned_patterns().items()},
+            "ltm_edges": {n: len(getattr(p.learner, "ltm", ())) for n, p in
+                          self.learned_patterns().items()},
+            "dbms": self.plan.dbm_count(),
+            "plan_failures": dict(self.plan_learner.failures),
+        }
+        return {"asm": asm, "learn": learn}

@@ -1,0 +1,187 @@
+"""The action pattern layer: runs the fired pattern, one primitive motor action at a time.
+
+The reactive plan layer *fires* an action pattern; this layer then performs it.  At each
+primitive boundary (when the current primitive's duration has elapsed) it reads the pattern's
+sensory state, rewards the pattern if the percept is its reward state (and, in learning mode,
+lets it learn from the transition just completed), and chooses the next primitive (run mode:
+the most reliable tuple; learning mode: by the exploration strategy).  Between boundaries it
+only holds the wheels at the primitive's speeds.  The head follows the pattern's own wishes
+(``search`` sweeps it) or the gaze controller.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections import Counter
+from collections.abc import Hashable, Mapping
+from dataclasses import dataclass
+
+from robotd.asm.gaze import GazeController
+from robotd.asm.pattern import ActionPattern
+from robotd.asm.percept import Percept
+from robotd.asm.primitives import STOP, Primitive, PrimitiveSet
+from robotd.asm.types import MotorCommand
+
+
+class PatternStatus(enum.Enum):
+    """How the fired pattern stands after a tick."""
+
+    IDLE = "idle"  # nothing fired
+    RUNNING = "running"
+    REACHED = "reached"  # its reward state: done, rewarded
+    GAVE_UP = "gave_up"  # ran ``step_limit`` primitives without reaching it: a failure
+
+
+@dataclass(frozen=True, slots=True)
+class LayerTick:
+    """This tick's command and the pattern's status; ``boundary`` marks a new primitive."""
+
+    command: MotorCommand
+    status: PatternStatus
+    boundary: bool
+
+
+GAZE_OBJECTS = {
+    "search-charger": ("charger",),
+    "approach-charger": ("charger",),
+    "dock": ("charger",),
+}
+DEFAULT_GAZE = ("box", "goal")
+
+
+class ActionPatternLayer:
+    """Performs the fired action pattern; counts its primitive steps."""
+
+    def __init__(self, primitives: PrimitiveSet, patterns: Mapping[str, ActionPattern],
+                 gaze: GazeController, *, learning: bool, step_limit: int) -> None:
+        self.primitives = primitives
+        self.patterns = dict(patterns)
+        self.gaze = gaze
+        self.learning = learning
+        self.step_limit = step_limit
+        self.active: str | None = None
+        self.status = PatternStatus.IDLE
+        #: primitive actions performed per pattern since :meth:`reset_counts`
+        self.steps: Counter[str] = Counter()
+        self.activations: Counter[str] = Counter()
+        self._current: Primitive = STOP
+        self._until_s = float("-inf")
+        self._pending: tuple[Hashable, int] | None = None  # (state, action) awaiting s'
+        self._steps_this_firing = 0
+
+    def reset(self) -> None:
+        """Stop and forget the firing in progress (a new episode)."""
+        self.active = None
+        self.status = PatternStatus.IDLE
+        self._current = STOP
+        self._until_s = float("-inf")
+        self._pending = None
+        self._steps_this_firing = 0
+        self.gaze.reset()
+        for pattern in self.patterns.values():
+            pattern.reset()
+
+    def reset_counts(self) -> None:
+        """Zero the step and activation counters."""
+        self.steps.clear()
+        self.activations.clear()
+
+    def at_boundary(self, now_s: float) -> bool:
+        """Whether the current primitive has run its course (a new one is due)."""
+        return now_s >= self._until_s
+
+    def fire(self, name: str, percept: Percept) -> None:
+        """Make ``name`` the active pattern (a no-op if it already is and still running)."""
+        if name not in self.patterns:
+            raise KeyError(f"no action pattern {name!r}")
+        if name == self.active and self.status is PatternStatus.RUNNING:
+            return
+        self._close_pending(percept, reached=False)
+        if self.active is not None and self.active != name:
+            self.patterns[self.active].reset()
+        self.active = name
+        self.status = PatternStatus.RUNNING
+        self._steps_this_firing = 0
+        self._until_s = float("-inf")  # choose at once
+        self.activations[name] += 1
+
+    def idle(self, percept: Percept) -> None:
+        """Stop performing anything (the plan has nothing to fire)."""
+        self._close_pending(percept, reached=False)
+        self.active = None
+        self.status = PatternStatus.IDLE
+        self._current = STOP
+        self._until_s = float("-inf")
+
+    def _close_pending(self, percept: Percept, *, reached: bool) -> None:
+        if self._pending is None or self.active is None:
+            self._pending = None
+            return
+        pattern = self.patterns[self.active]
+        state, action = self._pending
+        self._pending = None
+        if self.learning and pattern.learned:
+            pattern.learn(state, action, 1.0 if reached else 0.0, pattern.state(percept),
+                          reached)
+
+    def tick(self, percept: Percept) -> LayerTick:
+        """Hold the current primitive, or, at a boundary, reward, learn and choose anew."""
+        boundary = False
+        if self.active is not None and self.status is PatternStatus.RUNNING and (
+                percept.now_s >= self._until_s):
+            boundary = True
+            self._boundary(percept, self.patterns[self.active])
+        return LayerTick(self._command(percept), self.status, boundary)
+
+    def _boundary(self, percept: Percept, pattern: ActionPattern) -> None:
+        if pattern.reached(percept):
+            self._close_pending(percept, reached=True)
+            self.status = PatternStatus.REACHED
+            self._current = STOP
+            self._until_s = float("-inf")
+            return
+        self._close_pending(percept, reached=False)
+        if self._steps_this_firing >= self.step_limit:
+            self.status = PatternStatus.GAVE_UP
+            self._current = STOP
+            self._until_s = float("-inf")
+            return
+        state = pattern.state(percept)
+        choice = pattern.choose(percept, state, explore=self.learning)
+        if isinstance(choice, int):
+            self._current = self.primitives[choice]
+            self._pending = (state, choice)
+        elif choice == STOP.name:
+            self._current = STOP
+        else:
+            index = self.primitives.index(choice)
+            self._current = self.primitives[index]
+        self._until_s = percept.now_s + self._current.duration_s
+        self._steps_this_firing += 1
+        self.steps[pattern.name] += 1
+
+    def _command(self, percept: Percept) -> MotorCommand:
+        primitive = self._current
+        head = None
+        if self.active is not None:
+            head = self.patterns[self.active].head(percept)
+        if head is None:
+            objects = GAZE_OBJECTS.get(self.active or "", DEFAULT_GAZE)
+            head = self.gaze.head(percept, objects)
+        return MotorCommand(primitive.left_mm_s, primitive.right_mm_s, head[0], head[1],
+                            primitive.name)
+
+    def begin_episode(self) -> None:
+        """A trial starts: the learned patterns journal it."""
+        if self.learning:
+            for pattern in self.patterns.values():
+                pattern.begin_episode()
+
+    def end_episode(self, keep: bool, percept: Percept | None = None) -> None:
+        """A trial ended: close the last transition, commit or discard what it taught."""
+        if percept is not None and self.active is not None:
+            self._close_pending(percept, reached=self.patterns[self.active].reached(percept))
+        else:
+            self._pending = None
+        for pattern in self.patterns.values():
+            pattern.end_episode(keep)

@@ -1,0 +1,124 @@
+"""Action patterns: tables of (sensory state, motor action, reliability) tuples (paper III.C).
+
+An action pattern maps the sensory state it reads to one of the primitive motor actions.  A
+*learned* pattern keeps its tuples in a tabular learner (:mod:`robotd.learn`): the learner's
+``Q(s, a)`` is the reliability of the tuple (s, a).  Its two modes are the paper's:
+
+* run mode: the tuples whose sensory state equals the current one are selected; one tuple is
+  performed; among several, the one of highest reliability (ties at random, so an unlearned
+  state does not always turn the same way);
+* learning mode: among several, the action is chosen by the exploration strategy (epsilon-
+  greedy or softmax over the reliabilities), and on a reward signal the reliabilities are
+  updated by SPQL (or Q-learning / Dyna-Q, for comparison).
+
+A *hand-coded* pattern has the same interface with a fixed rule in place of the table.  Each
+pattern also names its *reward state*: the situation in which the robot rewards itself for
+the pattern (a human observer cannot perceive state exactly as the robot does, IV.D).
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable, Hashable
+from typing import Any
+
+from robotd.asm.percept import Percept
+from robotd.learn.base import TabularLearner
+
+StateFn = Callable[[Percept], Hashable]
+RewardFn = Callable[[Percept], bool]
+
+
+class ActionPattern(abc.ABC):
+    """One action pattern: its sensory state, its reward state, and its choice of action."""
+
+    learned: bool = False
+
+    def __init__(self, name: str, state_fn: StateFn, reward_fn: RewardFn) -> None:
+        self.name = name
+        self._state_fn = state_fn
+        self._reward_fn = reward_fn
+
+    def state(self, percept: Percept) -> Hashable:
+        """The pattern's sensory state in this percept."""
+        return self._state_fn(percept)
+
+    def reached(self, percept: Percept) -> bool:
+        """Whether the percept is this pattern's reward state."""
+        return self._reward_fn(percept)
+
+    @abc.abstractmethod
+    def choose(self, percept: Percept, state: Hashable, explore: bool) -> int | str:
+        """The primitive to perform: an index into the primitive set, or a name."""
+
+    def learn(self, state: Hashable, action: int, reward: float, next_state: Hashable,
+              done: bool) -> None:
+        """Update the tuples' reliabilities (learned patterns only)."""
+
+    def begin_episode(self) -> None:
+        """A trial begins (learned patterns journal it, to discard a failed one)."""
+
+    def end_episode(self, keep: bool) -> None:
+        """A trial ended; ``keep=False`` discards what it taught (an escape)."""
+
+    def reset(self) -> None:
+        """Forget transient state (e.g. a sweep in progress), not what was learned."""
+
+    def head(self, percept: Percept) -> tuple[float, float] | None:
+        """The head angles this pattern wants, or None to let the gaze controller choose."""
+        return None
+
+    def table_size(self) -> int:
+        """How many sensory states have tuples (0 for a hand-coded pattern)."""
+        return 0
+
+
+class LearnedPattern(ActionPattern):
+    """A pattern whose tuples a tabular learner holds."""
+
+    learned = True
+
+    def __init__(self, name: str, state_fn: StateFn, reward_fn: RewardFn,
+                 learner: TabularLearner) -> None:
+        super().__init__(name, state_fn, reward_fn)
+        self.learner = learner
+
+    def choose(self, percept: Percept, state: Hashable, explore: bool) -> int:
+        """Run mode: the most reliable tuple; learning mode: the exploration strategy."""
+        return self.learner.act(state, explore=explore)
+
+    def learn(self, state: Hashable, action: int, reward: float, next_state: Hashable,
+              done: bool) -> None:
+        """One learning step (SPQL's shortest-path boost happens inside, on reward)."""
+        self.learner.update(state, action, reward, next_state, done)
+
+    def begin_episode(self) -> None:
+        """Open the learner's episode journal."""
+        if not self.learner.episode_open:
+            self.learner.begin_episode()
+
+    def end_episode(self, keep: bool) -> None:
+        """Commit or roll back the trial."""
+        if self.learner.episode_open:
+            self.learner.end_episode(keep=keep)
+
+    def table_size(self) -> int:
+        """States with tuples."""
+        return len(self.learner)
+
+    def state_dict(self) -> dict[str, Any]:
+        """The learner's tables as plain data."""
+        return self.learner.state_dict()
+
+
+class HandPattern(ActionPattern):
+    """A pattern with a fixed rule instead of a table (the paper's hand-coded comparison)."""
+
+    def __init__(self, name: str, state_fn: StateFn, reward_fn: RewardFn,
+                 rule: Callable[[Percept, Hashable], str]) -> None:
+        super().__init__(name, state_fn, reward_fn)
+        self._rule = rule
+
+    def choose(self, percept: Percept, state: Hashable, explore: bool) -> str:
+        """The rule's primitive for this state."""
+        return self._rule(percept, state)
