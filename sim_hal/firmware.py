@@ -159,10 +159,15 @@ class Firmware:
         self.corrupt_crc = False
         self.lock = threading.Lock()  # held while the firmware runs; knobs may be set any time
         self._reader = p.FrameReader()
-        self.reboot(now_s)
+        self._reset(now_s)  # the plant is not touched before the board is powered on
 
     def reboot(self, now_s: float) -> None:
         """Power-cycle the board: counters, stream and set-points start afresh."""
+        self._reset(now_s)
+        self._odo_origin_mm = self.plant.wheel_distances_mm()
+        self.plant.set_wheel_speeds(0.0, 0.0)
+
+    def _reset(self, now_s: float) -> None:
         self._boot_s = now_s
         self._last_step_s = now_s
         self._last_wheels_s = -math.inf
@@ -172,10 +177,15 @@ class Firmware:
         self._next_stream_s = math.inf
         self._stream_seq = 0
         self._rx_errors = 0
-        self._odo_origin_mm = self.plant.wheel_distances_mm()
+        self._odo_origin_mm: tuple[float, float] | None = None
         self.frames_received = 0
-        self.plant.set_wheel_speeds(0.0, 0.0)
         self._reader.reset()
+
+    def _origin(self) -> tuple[float, float]:
+        # The encoders count from the board's first moment of activity (not construction).
+        if self._odo_origin_mm is None:
+            self._odo_origin_mm = self.plant.wheel_distances_mm()
+        return self._odo_origin_mm
 
     @property
     def wheel_command(self) -> tuple[int, int]:
@@ -191,6 +201,7 @@ class Firmware:
 
     def poll(self, now_s: float) -> bytes:
         """Advance to ``now_s``: watchdog, plant physics, status stream; returns bytes to send."""
+        self._origin()
         if now_s - self._last_wheels_s > self.config.watchdog_s and not self.watchdog_tripped:
             self.watchdog_tripped = True
             self.plant.set_wheel_speeds(0.0, 0.0)
@@ -214,6 +225,7 @@ class Firmware:
         """Take bytes from the host; return the replies."""
         if self.mute:  # a hung board: its UART buffer overflows, nothing is acted on
             return b""
+        self._origin()
         out = bytearray()
         for item in self._reader.feed(data):
             if isinstance(item, p.BadFrame):
@@ -272,6 +284,7 @@ class Firmware:
         plant = self.plant
         ticks_per_mm = self.config.ticks_per_100mm / 100.0
         left_mm, right_mm = plant.wheel_distances_mm()
+        origin = self._origin()
         pan, tilt = plant.pan_tilt_deg()
         bump_left, bump_right = plant.bumpers()
         battery_mv = round(plant.battery_v() * 1000)
@@ -292,8 +305,8 @@ class Firmware:
         age_ms = (now_s - self._last_wheels_s) * 1000
         return p.Status(
             uptime_ms=int((now_s - self._boot_s) * 1000) & 0xFFFFFFFF,
-            left_ticks=_int32(round((left_mm - self._odo_origin_mm[0]) * ticks_per_mm)),
-            right_ticks=_int32(round((right_mm - self._odo_origin_mm[1]) * ticks_per_mm)),
+            left_ticks=_int32(round((left_mm - origin[0]) * ticks_per_mm)),
+            right_ticks=_int32(round((right_mm - origin[1]) * ticks_per_mm)),
             ticks_per_100mm=self.config.ticks_per_100mm,
             pan_cdeg=round(pan * 100), tilt_cdeg=round(tilt * 100),
             battery_mv=min(max(battery_mv, 0), 0xFFFF), flags=int(flags), faults=int(faults),
