@@ -159,6 +159,7 @@ class Firmware:
         self.corrupt_crc = False
         self.lock = threading.Lock()  # held while the firmware runs; knobs may be set any time
         self._reader = p.FrameReader()
+        self._odo_origin_mm: tuple[float, float] | None = None
         self._reset(now_s)  # the plant is not touched before the board is powered on
 
     def reboot(self, now_s: float) -> None:
@@ -177,7 +178,7 @@ class Firmware:
         self._next_stream_s = math.inf
         self._stream_seq = 0
         self._rx_errors = 0
-        self._odo_origin_mm: tuple[float, float] | None = None
+        self._odo_origin_mm = None
         self.frames_received = 0
         self._reader.reset()
 
