@@ -1,0 +1,223 @@
+"""``robotd tables inspect|export|import|diff``: output, exit codes, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from robotd.cli import main
+from robotd.persist import TableSet, TableStore, encode, read_file
+
+from .tables_helpers import SIGNATURE, make_tables, plain, rewrite_header
+
+
+@pytest.fixture
+def robot_a(tmp_path):
+    store = TableStore(tmp_path / "a")
+    store.save(make_tables(1))
+    store.save(make_tables(2))
+    return tmp_path / "a"
+
+
+def _run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _config(tmp_path, robot_id="robot-b"):
+    path = tmp_path / "robotd.toml"
+    path.write_text(f'[robot]\nid = "{robot_id}"\n')
+    return str(path)
+
+
+def test_inspect_text(robot_a, capsys) -> None:
+    code, out, err = _run(capsys, "tables", "inspect", str(robot_a / "tables.rbt"))
+    assert (code, err) == (0, "")
+    assert "generation  2" in out
+    assert "robot       robot-a" in out
+    assert '  actions   ["moveF", "moveFFL", "moveFFR", "turnL", "turnR"]' in out
+    assert "  approach: spql, 5 actions; 6 states" in out
+    assert "plan        2 SBMs, 4 DBM nodes, depth 2" in out
+
+
+def test_inspect_json(robot_a, capsys) -> None:
+    code, out, _ = _run(capsys, "tables", "inspect", str(robot_a / "tables.rbt"), "--json")
+    summary = json.loads(out)
+    assert code == 0
+    assert summary["generation"] == 2 and summary["format_version"] == 1
+    assert summary["signature"] == SIGNATURE
+    assert summary["learners"]["approach"]["ltm_edges"] == 12
+    assert summary["bytes"]["file"] == os.path.getsize(robot_a / "tables.rbt")
+
+
+def test_export_copies_the_newest_generation(robot_a, tmp_path, capsys) -> None:
+    out_file = tmp_path / "export.rbt"
+    code, out, _ = _run(capsys, "tables", "export", "--state-dir", str(robot_a),
+                        "-o", str(out_file))
+    assert code == 0 and "exported generation 2 of robot robot-a" in out
+    assert out_file.read_bytes() == (robot_a / "tables.rbt").read_bytes()
+
+
+def test_export_of_a_damaged_robot_exports_the_backup_and_warns(robot_a, tmp_path,
+                                                                capsys) -> None:
+    (robot_a / "tables.rbt").write_bytes(b"junk")
+    code, _, err = _run(capsys, "tables", "export", "--state-dir", str(robot_a),
+                        "-o", str(tmp_path / "e.rbt"))
+    assert code == 0 and "exported the previous generation" in err
+    assert read_file(tmp_path / "e.rbt").header.generation == 1
+    assert sorted(os.listdir(robot_a)) == ["tables.rbt", "tables.rbt.prev"]  # nothing moved
+
+
+def test_import_replace_into_an_empty_robot_then_merge(robot_a, tmp_path, capsys) -> None:
+    export = tmp_path / "a.rbt"
+    main(["tables", "export", "--state-dir", str(robot_a), "-o", str(export)])
+    robot_b = tmp_path / "b"
+    config = _config(tmp_path)
+    code, out, _ = _run(capsys, "tables", "import", str(export), "--state-dir", str(robot_b),
+                        "--mode", "replace", "--config", config)
+    assert code == 0 and "generation 1" in out
+    imported = TableStore(robot_b).load(expected_signature=SIGNATURE).tables
+    assert imported.tables == plain(make_tables(2).tables)
+    assert imported.robot_id == "robot-b"
+    assert imported.history[-1]["robot"] == "robot-a"
+    assert imported.history[-1]["op"] == "replace"
+
+    other = tmp_path / "c.rbt"
+    other.write_bytes(encode(make_tables(7, robot_id="robot-c"), generation=4, created_s=0.0,
+                             saved_s=1.0))
+    code, out, _ = _run(capsys, "tables", "import", str(other), "--state-dir", str(robot_b),
+                        "--mode", "merge", "--config", config)
+    assert code == 0 and "merged" in out and "kept as" in out
+    merged = TableStore(robot_b).load().tables
+    visits = sum(sum(row[2]) for row in merged.tables["approach"]["q"])
+    assert visits == sum(sum(row[2]) for t in (make_tables(2), make_tables(7))
+                         for row in t.tables["approach"]["q"])
+    # The replaced tables are the backup.
+    assert read_file(robot_b / "tables.rbt.prev").tables.tables == imported.tables
+
+    # The same experience twice would count it twice: refused.
+    code, _, err = _run(capsys, "tables", "import", str(other), "--state-dir", str(robot_b),
+                        "--mode", "merge", "--config", config)
+    assert code == 2 and "already merged" in err and err.count("\n") == 1
+
+
+def test_import_refuses_another_signature_saying_what_differs(robot_a, tmp_path,
+                                                              capsys) -> None:
+    alien = tmp_path / "alien.rbt"
+    tables = make_tables(3)
+    alien.write_bytes(encode(TableSet(
+        tables=tables.tables, plan=tables.plan,
+        signature={**SIGNATURE, "actions": ["moveF", "turnL"]}), generation=1,
+        created_s=0.0, saved_s=0.0))
+    before = (robot_a / "tables.rbt").read_bytes()
+    code, out, err = _run(capsys, "tables", "import", str(alien), "--state-dir", str(robot_a),
+                          "--mode", "replace", "--config", _config(tmp_path))
+    assert code == 2 and out == ""
+    assert err.startswith(f"robotd: error: {alien}: learned in other state/action spaces")
+    assert "actions: ['moveFFL', 'moveFFR', 'turnR'] only here" in err
+    assert err.count("\n") == 1
+    assert (robot_a / "tables.rbt").read_bytes() == before
+
+
+def test_import_refuses_a_newer_format(robot_a, tmp_path, capsys) -> None:
+    newer = tmp_path / "newer.rbt"
+    newer.write_bytes(rewrite_header((robot_a / "tables.rbt").read_bytes(), version=2))
+    code, _, err = _run(capsys, "tables", "import", str(newer), "--state-dir", str(robot_a),
+                        "--config", _config(tmp_path))
+    assert code == 2 and "format version 2 is newer than this robotd reads" in err
+
+
+def test_import_is_refused_while_a_daemon_holds_the_state_dir(robot_a, tmp_path,
+                                                              capsys) -> None:
+    export = tmp_path / "a.rbt"
+    main(["tables", "export", "--state-dir", str(robot_a), "-o", str(export)])
+    capsys.readouterr()
+    with TableStore(robot_a) as daemon_store:
+        daemon_store.lock()
+        code, _, err = _run(capsys, "tables", "import", str(export), "--state-dir",
+                            str(robot_a), "--config", _config(tmp_path))
+    assert code == 2 and "in use by another robotd process" in err
+
+
+def test_diff(robot_a, tmp_path, capsys) -> None:
+    current, previous = robot_a / "tables.rbt", robot_a / "tables.rbt.prev"
+    code, out, _ = _run(capsys, "tables", "diff", str(current), str(current))
+    assert code == 0 and out.rstrip().endswith("the learned tables are identical")
+    code, out, _ = _run(capsys, "tables", "diff", str(previous), str(current))
+    assert code == 0 and "learner approach:" in out and "the learned tables differ" in out
+    code, out, _ = _run(capsys, "tables", "diff", str(previous), str(current), "--json")
+    result = json.loads(out)
+    assert code == 0 and result["identical"] is False
+    assert result["learners"]["approach"]["q"]["states_both"] >= 0
+
+
+BAD_FILES = {
+    "empty": (b"", "empty file"),
+    "wrong magic": (b"PK\x03\x04" + bytes(300), "not a robotd tables file"),
+    "random bytes": (bytes(range(256)) * 3, "not a robotd tables file"),
+}
+
+
+@pytest.mark.parametrize("command", ["inspect", "diff", "import"])
+@pytest.mark.parametrize("kind", ["empty", "wrong magic", "random bytes", "truncated",
+                                  "bit-flipped", "huge length", "newer version",
+                                  "missing", "directory"])
+def test_bad_files_are_one_line_and_exit_2(robot_a, tmp_path, capsys, command, kind) -> None:
+    good = (robot_a / "tables.rbt").read_bytes()
+    bad = tmp_path / "bad.rbt"
+    expected = {
+        "truncated": (good[:len(good) // 2], "truncated"),
+        "bit-flipped": (good[:200] + bytes([good[200] ^ 4]) + good[201:], "damaged"),
+        "huge length": (rewrite_header(good, body_bytes=2**62), "the header announces"),
+        "newer version": (rewrite_header(good, version=3), "format version 3 is newer"),
+        "missing": (None, "cannot read: No such file or directory"),
+        "directory": (None, "is a directory"),
+        **BAD_FILES,
+    }[kind]
+    data, message = expected
+    if data is not None:
+        bad.write_bytes(data)
+    elif kind == "directory":
+        bad.mkdir()
+    argv = {"inspect": ["tables", "inspect", str(bad)],
+            "diff": ["tables", "diff", str(robot_a / "tables.rbt"), str(bad)],
+            "import": ["tables", "import", str(bad), "--state-dir", str(robot_a),
+                       "--config", _config(tmp_path)]}[command]
+    before = sorted(os.listdir(robot_a))
+    code, out, err = _run(capsys, *argv)
+    assert code == 2 and out == ""
+    assert err.startswith(f"robotd: error: {bad}: ") and message in err, err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert sorted(os.listdir(robot_a)) == before
+
+
+def test_export_errors(tmp_path, capsys) -> None:
+    code, _, err = _run(capsys, "tables", "export", "--state-dir", str(tmp_path / "none"),
+                        "-o", str(tmp_path / "x.rbt"))
+    assert code == 2 and "no such state directory" in err
+    code, _, err = _run(capsys, "tables", "export", "--state-dir", str(tmp_path),
+                        "-o", str(tmp_path / "x.rbt"))
+    assert code == 2 and "no tables file" in err
+
+
+def test_the_command_line_starts_light_and_fails_cleanly(robot_a, tmp_path) -> None:
+    # A real process: no traceback, exit 2, and neither numpy nor OpenCV imported.
+    bad = tmp_path / "bad.rbt"
+    bad.write_bytes(b"\x89RBT\r\n\x1a\n" + bytes(50))
+    probe = ("import sys, runpy; sys.argv = ['robotd', 'tables', 'inspect', sys.argv[1]]\n"
+             "try:\n    runpy.run_module('robotd', run_name='__main__')\n"
+             "except SystemExit as e:\n"
+             "    print('heavy:', sorted(m for m in ('numpy', 'cv2') if m in sys.modules),"
+             " file=sys.stderr)\n    raise\n")
+    env = {k: v for k, v in os.environ.items() if k != "ROBOTD_DEBUG"}
+    for path, code in ((robot_a / "tables.rbt", 0), (bad, 2)):
+        proc = subprocess.run([sys.executable, "-c", probe, str(path)], capture_output=True,
+                              text=True, env=env, timeout=60, check=False)
+        assert proc.returncode == code, proc.stderr
+        assert "heavy: []" in proc.stderr
+        assert "Traceback" not in proc.stderr
