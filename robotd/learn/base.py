@@ -176,13 +176,18 @@ class TabularLearner:
         raise NotImplementedError
 
     def _backup(self, state: State, action: int, reward: float, next_state: State,
-                done: bool) -> None:
-        """The Q-learning backup ``Q(s,a) += alpha [r + gamma max Q(s',.) - Q(s,a)]``."""
+                done: bool, *, visit: bool = True) -> None:
+        """The Q-learning backup ``Q(s,a) += alpha [r + gamma max Q(s',.) - Q(s,a)]``.
+
+        ``visit`` counts it in the visit counts: real steps do, simulated ones (planning) do
+        not, so that the counts stay the experience a merge of two robots weighs.
+        """
         table = self._table
         target = reward if done else reward + self.gamma * table.max_value(next_state)
         q_row, v_row = table.rows(state)
         q_row[action] += self.alpha * (target - q_row[action])
-        v_row[action] += 1
+        if visit:
+            v_row[action] += 1
         self.n_updates += 1
 
     # --- episodes -----------------------------------------------------------------------------

@@ -68,7 +68,7 @@ class DynaQ(TabularLearner):
         for _ in range(self.planning_steps):
             s, a = keys[min(int(uniform() * n_keys), n_keys - 1)]
             r, s2, terminal = model[(s, a)]
-            backup(s, a, r, s2, terminal)
+            backup(s, a, r, s2, terminal, visit=False)
 
     def model(self, state: State, action: int) -> _Outcome | None:
         """What the model predicts for ``action`` in ``state``, or None if never tried."""

@@ -236,22 +236,25 @@ class LTM:
         """Undo every change since :meth:`begin`."""
         journal, self._journal = self._journal, None
         for key, saved in (journal or {}).items():
+            before = {} if saved is None else saved[0]
+            # Touch only the reverse entries that differ, so that the order of the rest (which
+            # decides Dijkstra's ties) is what it was: undoing leaves no trace at all.
             for next_state in self._out.get(key, {}):
-                predecessors = self._rev[next_state]
-                del predecessors[key]
-                if not predecessors:
-                    del self._rev[next_state]
-                self._n_edges -= 1
-            if saved is None:
+                if next_state not in before:
+                    predecessors = self._rev[next_state]
+                    del predecessors[key]
+                    if not predecessors:
+                        del self._rev[next_state]
+            for next_state in before:
+                if key not in self._rev.get(next_state, {}):
+                    self._rev.setdefault(next_state, {})[key] = None
+            self._n_edges += len(before) - len(self._out.get(key, {}))
+            if saved is None:  # new in the episode (and maybe evicted again since)
                 self._out.pop(key, None)
                 self._tries.pop(key, None)
                 self._tried.pop(key, None)
-                continue
-            successors, self._tries[key], self._tried[key] = saved
-            self._out[key] = successors
-            for next_state in successors:
-                self._rev.setdefault(next_state, {})[key] = None
-            self._n_edges += len(successors)
+            else:
+                self._out[key], self._tries[key], self._tried[key] = saved
 
     # --- plain data ---------------------------------------------------------------------------
 
