@@ -28,12 +28,12 @@ import logging
 import threading
 from collections.abc import Callable
 from concurrent.futures import Future
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from robotd.clock import Clock, RealClock
 from robotd.errors import TableError
 from robotd.persist.format import TableSet
-from robotd.persist.store import EventFn, SaveResult, TableStore, emit_event
+from robotd.persist.store import EventFn, SaveResult, emit_event
 
 if TYPE_CHECKING:  # the config module costs ~25 ms to import; persist does not need it
     from robotd.config import PersistConfig
@@ -43,6 +43,16 @@ log = logging.getLogger("robotd.persist")
 SnapshotFn = Callable[[], TableSet]
 """Returns the tables as plain data not shared with live objects (a learner's
 ``state_dict()`` builds fresh lists): the writer thread reads it while the tick goes on."""
+
+
+
+class Saver(Protocol):
+    """What the autosaver needs of a store (:class:`~robotd.persist.store.TableStore`)."""
+
+    def save(self, tables: TableSet, *, notify: bool = True) -> SaveResult:
+        """Write one generation; raise :class:`TableError` on failure."""
+        ...
+
 
 RETRY_MIN_S = 1.0  # the first retry after a failed save; doubles up to max_interval_s
 
@@ -54,7 +64,7 @@ class Autosaver:
     ``monotonic()`` the tick passes to ``maybe_save``.
     """
 
-    def __init__(self, store: TableStore, *, debounce_s: float, max_interval_s: float,
+    def __init__(self, store: Saver, *, debounce_s: float, max_interval_s: float,
                  clock: Clock | None = None, on_event: EventFn | None = None) -> None:
         if debounce_s < 0 or max_interval_s < debounce_s:
             raise ValueError("need 0 <= debounce_s <= max_interval_s")
@@ -78,7 +88,7 @@ class Autosaver:
         self.last_result: SaveResult | None = None
 
     @classmethod
-    def from_config(cls, store: TableStore, config: PersistConfig, *,
+    def from_config(cls, store: Saver, config: PersistConfig, *,
                     clock: Clock | None = None, on_event: EventFn | None = None) -> Autosaver:
         """An autosaver with the timing of ``[persist]`` in the config."""
         return cls(store, debounce_s=config.debounce_s, max_interval_s=config.max_interval_s,

@@ -5,9 +5,10 @@ from __future__ import annotations
 import random
 import struct
 import zlib
-from typing import Any
+from collections.abc import Callable
+from typing import Any, cast
 
-from robotd.persist import TableSet
+from robotd.persist import LoadResult, TableFile, TableSet
 from robotd.persist.format import _HEADER, HEADER_BYTES
 
 SIGNATURE: dict[str, Any] = {
@@ -25,7 +26,7 @@ def make_learner(seed: int = 0, *, n_states: int = 6, n_actions: int = 5, n_edge
               rng.sample([(g, d) for g in range(12) for d in range(12)], n_states)]
     q = [[s, [round(rng.uniform(-1, 1), 6) for _ in range(n_actions)],
           [rng.randrange(0, 20) for _ in range(n_actions)]] for s in states]
-    edges = set()
+    edges: set[tuple[Any, int, Any]] = set()
     while len(edges) < n_edges:
         edges.add((rng.choice(states), rng.randrange(n_actions), rng.choice(states)))
     ltm = [[s, a, s2, round(rng.random(), 6), rng.randrange(0, 30)]
@@ -64,7 +65,7 @@ def plain(value: Any) -> Any:
     return value
 
 
-def rewrite_header(data: bytes, **fields: int) -> bytes:
+def rewrite_header(data: bytes, **fields: Any) -> bytes:
     """``data`` with some version-1 header fields replaced and the header CRC fixed."""
     names = ["magic", "version", "header_bytes", "flags", "generation", "created_s",
              "saved_s", "meta_bytes", "body_bytes", "meta_crc", "body_crc", "digest", "crc"]
@@ -72,3 +73,19 @@ def rewrite_header(data: bytes, **fields: int) -> bytes:
     values.update(fields)
     header = _HEADER.pack(*(values[n] for n in names))[:-4]
     return header + struct.pack("<I", zlib.crc32(header)) + data[HEADER_BYTES:]
+
+
+def loaded(result: LoadResult) -> TableFile:
+    """The file a load found (the test fails if it found none)."""
+    assert result.file is not None, result.events
+    return result.file
+
+
+def learner_of(tables: TableSet, name: str) -> dict[str, Any]:
+    """A learner state of test tables, to change in place."""
+    return cast(dict[str, Any], tables.tables[name])
+
+
+def snap(tag: str) -> Callable[[], TableSet]:
+    """A snapshot function returning tables tagged by their robot id."""
+    return lambda: TableSet(tables={}, plan={}, signature=SIGNATURE, robot_id=tag)

@@ -6,36 +6,37 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from robotd.cli import main
 from robotd.persist import TableSet, TableStore, encode, read_file
 
-from .tables_helpers import SIGNATURE, make_tables, plain, rewrite_header
+from .tables_helpers import SIGNATURE, loaded, make_tables, plain, rewrite_header
 
 
 @pytest.fixture
-def robot_a(tmp_path):
+def robot_a(tmp_path: Path) -> Path:
     store = TableStore(tmp_path / "a")
     store.save(make_tables(1))
     store.save(make_tables(2))
     return tmp_path / "a"
 
 
-def _run(capsys, *argv):
+def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
     code = main(list(argv))
     out, err = capsys.readouterr()
     return code, out, err
 
 
-def _config(tmp_path, robot_id="robot-b"):
+def _config(tmp_path: Path, robot_id: str = "robot-b") -> str:
     path = tmp_path / "robotd.toml"
     path.write_text(f'[robot]\nid = "{robot_id}"\n')
     return str(path)
 
 
-def test_inspect_text(robot_a, capsys) -> None:
+def test_inspect_text(robot_a: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = _run(capsys, "tables", "inspect", str(robot_a / "tables.rbt"))
     assert (code, err) == (0, "")
     assert "generation  2" in out
@@ -45,7 +46,7 @@ def test_inspect_text(robot_a, capsys) -> None:
     assert "plan        2 SBMs, 4 DBM nodes, depth 2" in out
 
 
-def test_inspect_json(robot_a, capsys) -> None:
+def test_inspect_json(robot_a: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = _run(capsys, "tables", "inspect", str(robot_a / "tables.rbt"), "--json")
     summary = json.loads(out)
     assert code == 0
@@ -55,7 +56,8 @@ def test_inspect_json(robot_a, capsys) -> None:
     assert summary["bytes"]["file"] == os.path.getsize(robot_a / "tables.rbt")
 
 
-def test_export_copies_the_newest_generation(robot_a, tmp_path, capsys) -> None:
+def test_export_copies_the_newest_generation(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out_file = tmp_path / "export.rbt"
     code, out, _ = _run(capsys, "tables", "export", "--state-dir", str(robot_a),
                         "-o", str(out_file))
@@ -63,8 +65,8 @@ def test_export_copies_the_newest_generation(robot_a, tmp_path, capsys) -> None:
     assert out_file.read_bytes() == (robot_a / "tables.rbt").read_bytes()
 
 
-def test_export_of_a_damaged_robot_exports_the_backup_and_warns(robot_a, tmp_path,
-                                                                capsys) -> None:
+def test_export_of_a_damaged_robot_exports_the_backup_and_warns(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (robot_a / "tables.rbt").write_bytes(b"junk")
     code, _, err = _run(capsys, "tables", "export", "--state-dir", str(robot_a),
                         "-o", str(tmp_path / "e.rbt"))
@@ -73,7 +75,8 @@ def test_export_of_a_damaged_robot_exports_the_backup_and_warns(robot_a, tmp_pat
     assert sorted(os.listdir(robot_a)) == ["tables.rbt", "tables.rbt.prev"]  # nothing moved
 
 
-def test_import_replace_into_an_empty_robot_then_merge(robot_a, tmp_path, capsys) -> None:
+def test_import_replace_into_an_empty_robot_then_merge(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     export = tmp_path / "a.rbt"
     main(["tables", "export", "--state-dir", str(robot_a), "-o", str(export)])
     robot_b = tmp_path / "b"
@@ -81,7 +84,7 @@ def test_import_replace_into_an_empty_robot_then_merge(robot_a, tmp_path, capsys
     code, out, _ = _run(capsys, "tables", "import", str(export), "--state-dir", str(robot_b),
                         "--mode", "replace", "--config", config)
     assert code == 0 and "generation 1" in out
-    imported = TableStore(robot_b).load(expected_signature=SIGNATURE).tables
+    imported = loaded(TableStore(robot_b).load(expected_signature=SIGNATURE)).tables
     assert imported.tables == plain(make_tables(2).tables)
     assert imported.robot_id == "robot-b"
     assert imported.history[-1]["robot"] == "robot-a"
@@ -93,7 +96,7 @@ def test_import_replace_into_an_empty_robot_then_merge(robot_a, tmp_path, capsys
     code, out, _ = _run(capsys, "tables", "import", str(other), "--state-dir", str(robot_b),
                         "--mode", "merge", "--config", config)
     assert code == 0 and "merged" in out and "kept as" in out
-    merged = TableStore(robot_b).load().tables
+    merged = loaded(TableStore(robot_b).load()).tables
     visits = sum(sum(row[2]) for row in merged.tables["approach"]["q"])
     assert visits == sum(sum(row[2]) for t in (make_tables(2), make_tables(7))
                          for row in t.tables["approach"]["q"])
@@ -106,8 +109,8 @@ def test_import_replace_into_an_empty_robot_then_merge(robot_a, tmp_path, capsys
     assert code == 2 and "already merged" in err and err.count("\n") == 1
 
 
-def test_import_refuses_another_signature_saying_what_differs(robot_a, tmp_path,
-                                                              capsys) -> None:
+def test_import_refuses_another_signature_saying_what_differs(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     alien = tmp_path / "alien.rbt"
     tables = make_tables(3)
     alien.write_bytes(encode(TableSet(
@@ -124,7 +127,8 @@ def test_import_refuses_another_signature_saying_what_differs(robot_a, tmp_path,
     assert (robot_a / "tables.rbt").read_bytes() == before
 
 
-def test_import_refuses_a_newer_format(robot_a, tmp_path, capsys) -> None:
+def test_import_refuses_a_newer_format(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     newer = tmp_path / "newer.rbt"
     newer.write_bytes(rewrite_header((robot_a / "tables.rbt").read_bytes(), version=2))
     code, _, err = _run(capsys, "tables", "import", str(newer), "--state-dir", str(robot_a),
@@ -132,8 +136,8 @@ def test_import_refuses_a_newer_format(robot_a, tmp_path, capsys) -> None:
     assert code == 2 and "format version 2 is newer than this robotd reads" in err
 
 
-def test_import_is_refused_while_a_daemon_holds_the_state_dir(robot_a, tmp_path,
-                                                              capsys) -> None:
+def test_import_is_refused_while_a_daemon_holds_the_state_dir(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     export = tmp_path / "a.rbt"
     main(["tables", "export", "--state-dir", str(robot_a), "-o", str(export)])
     capsys.readouterr()
@@ -144,7 +148,7 @@ def test_import_is_refused_while_a_daemon_holds_the_state_dir(robot_a, tmp_path,
     assert code == 2 and "in use by another robotd process" in err
 
 
-def test_diff(robot_a, tmp_path, capsys) -> None:
+def test_diff(robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     current, previous = robot_a / "tables.rbt", robot_a / "tables.rbt.prev"
     code, out, _ = _run(capsys, "tables", "diff", str(current), str(current))
     assert code == 0 and out.rstrip().endswith("the learned tables are identical")
@@ -167,7 +171,9 @@ BAD_FILES = {
 @pytest.mark.parametrize("kind", ["empty", "wrong magic", "random bytes", "truncated",
                                   "bit-flipped", "huge length", "newer version",
                                   "missing", "directory"])
-def test_bad_files_are_one_line_and_exit_2(robot_a, tmp_path, capsys, command, kind) -> None:
+def test_bad_files_are_one_line_and_exit_2(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        command: str, kind: str) -> None:
     good = (robot_a / "tables.rbt").read_bytes()
     bad = tmp_path / "bad.rbt"
     expected = {
@@ -196,7 +202,7 @@ def test_bad_files_are_one_line_and_exit_2(robot_a, tmp_path, capsys, command, k
     assert sorted(os.listdir(robot_a)) == before
 
 
-def test_export_errors(tmp_path, capsys) -> None:
+def test_export_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, _, err = _run(capsys, "tables", "export", "--state-dir", str(tmp_path / "none"),
                         "-o", str(tmp_path / "x.rbt"))
     assert code == 2 and "no such state directory" in err
@@ -205,7 +211,7 @@ def test_export_errors(tmp_path, capsys) -> None:
     assert code == 2 and "no tables file" in err
 
 
-def test_the_command_line_starts_light_and_fails_cleanly(robot_a, tmp_path) -> None:
+def test_the_command_line_starts_light_and_fails_cleanly(robot_a: Path, tmp_path: Path) -> None:
     # A real process: no traceback, exit 2, and neither numpy nor OpenCV imported.
     bad = tmp_path / "bad.rbt"
     bad.write_bytes(b"\x89RBT\r\n\x1a\n" + bytes(50))

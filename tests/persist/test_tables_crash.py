@@ -8,13 +8,14 @@ import random
 import signal
 import struct
 import time
+from pathlib import Path
 
 import pytest
 
 from robotd.persist import TableSet, TableStore, read_file
 from robotd.persist.transfer import export_tables
 
-from .tables_helpers import SIGNATURE, make_learner, plain
+from .tables_helpers import SIGNATURE, loaded, make_learner, plain
 
 KILLS = 220
 _MESSAGE = struct.Struct("<cQ")  # b"S"/b"D" (save started / done), generation
@@ -47,7 +48,7 @@ def _writer(state_dir: str, pipe_w: int) -> None:
         os._exit(1)
 
 
-def _spawn(state_dir) -> tuple[int, int]:
+def _spawn(state_dir: Path) -> tuple[int, int]:
     read_fd, write_fd = os.pipe()
     pid = os.fork()
     if pid == 0:  # pragma: no cover - the child never returns
@@ -66,7 +67,7 @@ def _read_all(fd: int) -> bytes:
 
 
 @pytest.mark.slow
-def test_sigkill_during_saves_leaves_the_old_or_the_new_generation(tmp_path) -> None:
+def test_sigkill_during_saves_leaves_the_old_or_the_new_generation(tmp_path: Path) -> None:
     rng = random.Random(6)
     state_dir = tmp_path / "state"
     on_disk = 0  # the generation the last check found
@@ -92,15 +93,15 @@ def test_sigkill_during_saves_leaves_the_old_or_the_new_generation(tmp_path) -> 
 
         result = TableStore(state_dir).load(expected_signature=SIGNATURE)
         assert result.events == [], result.events  # nothing damaged, no fallback
-        generation = 0 if result.file is None else result.file.header.generation
+        generation = 0 if result.file is None else loaded(result).header.generation
         assert generation in allowed, (generation, allowed)
         on_disk = generation
         if generation == 0:  # killed inside the very first save: nothing was published
             continue
         expected = tables_for(generation)
-        assert result.tables.tables == plain(expected.tables)
-        assert result.tables.plan == plain(expected.plan)
-        assert result.tables.robot_id == expected.robot_id
+        assert loaded(result).tables.tables == plain(expected.tables)
+        assert loaded(result).tables.plan == plain(expected.plan)
+        assert loaded(result).tables.robot_id == expected.robot_id
         names = set(os.listdir(state_dir))
         assert not any("corrupt" in name for name in names), names
         if generation > 1:
@@ -114,7 +115,7 @@ def test_sigkill_during_saves_leaves_the_old_or_the_new_generation(tmp_path) -> 
     assert in_flight_kills > KILLS // 2, in_flight_kills
 
 
-def test_export_while_a_writer_saves_is_always_one_whole_generation(tmp_path) -> None:
+def test_export_while_a_writer_saves_is_always_one_whole_generation(tmp_path: Path) -> None:
     state_dir = tmp_path / "state"
     pid, read_fd = _spawn(state_dir)
     try:

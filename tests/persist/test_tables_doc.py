@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
 import pytest
 
@@ -16,17 +18,19 @@ from .tables_helpers import SIGNATURE, make_tables, plain
 DOC = Path(__file__).resolve().parents[2] / "docs" / "tables.md"
 
 
-def _reader():
+def _reader() -> Callable[[Path], tuple[int, Any, Any]]:
     text = DOC.read_text()
     section = text[text.index("### A reader in 15 lines"):]
-    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    match = re.search(r"```python\n(.*?)```", section, re.S)
+    assert match is not None
+    code = match.group(1)
     assert len(code.strip().splitlines()) <= 16  # the import line and 15 lines
-    namespace: dict = {}
+    namespace: dict[str, Any] = {}
     exec(compile(code, str(DOC), "exec"), namespace)
-    return namespace["read_tables"]
+    return cast(Callable[[Path], tuple[int, Any, Any]], namespace["read_tables"])
 
 
-def test_the_documented_reader_reads_a_real_file(tmp_path) -> None:
+def test_the_documented_reader_reads_a_real_file(tmp_path: Path) -> None:
     store = TableStore(tmp_path)
     store.save(make_tables(1))
     store.save(make_tables(2))
@@ -38,7 +42,7 @@ def test_the_documented_reader_reads_a_real_file(tmp_path) -> None:
 
 
 @pytest.mark.parametrize("damage", ["truncate", "flip"])
-def test_the_documented_reader_detects_damage(tmp_path, damage) -> None:
+def test_the_documented_reader_detects_damage(tmp_path: Path, damage: str) -> None:
     TableStore(tmp_path).save(make_tables(1))
     path = tmp_path / "tables.rbt"
     data = bytearray(path.read_bytes())

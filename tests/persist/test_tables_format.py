@@ -5,6 +5,7 @@ from __future__ import annotations
 import random
 import struct
 import zlib
+from pathlib import Path
 
 import msgpack
 import pytest
@@ -22,8 +23,9 @@ from robotd.persist import (
     signature_digest,
 )
 from robotd.persist.format import _HEADER, HEADER_BYTES, MAX_FILE_BYTES
+from robotd.persist.migrations import Document
 
-from .tables_helpers import SIGNATURE, make_tables, plain, rewrite_header
+from .tables_helpers import SIGNATURE, learner_of, make_tables, plain, rewrite_header
 
 
 def _encode(tables: TableSet | None = None, generation: int = 7) -> bytes:
@@ -85,7 +87,7 @@ def test_numpy_like_values_become_plain() -> None:
 @pytest.mark.parametrize("bad", [{1, 2}, object(), 2**70])
 def test_unencodable_values_are_a_table_error(bad: object) -> None:
     tables = make_tables()
-    tables.tables["approach"]["extra"] = bad
+    learner_of(tables, "approach")["extra"] = bad
     with pytest.raises(TableError, match="cannot encode"):
         _encode(tables)
 
@@ -174,8 +176,8 @@ def test_signature_digest_must_match() -> None:
 
 def _frame(meta: object, body: object) -> bytes:
     """A file with valid checksums around arbitrary meta and body maps."""
-    meta_b = msgpack.packb(meta, use_bin_type=True)
-    body_b = msgpack.packb(body, use_bin_type=True)
+    meta_b: bytes = msgpack.packb(meta, use_bin_type=True)
+    body_b: bytes = msgpack.packb(body, use_bin_type=True)
     header = _HEADER.pack(MAGIC, 1, HEADER_BYTES, 0, 1, 0.0, 0.0, len(meta_b), len(body_b),
                           zlib.crc32(meta_b), zlib.crc32(body_b),
                           signature_digest(SIGNATURE), 0)[:-4]
@@ -225,7 +227,7 @@ def test_deep_nesting_is_refused_without_recursion_errors() -> None:
         decode(_frame(GOOD_META, {"tables": {}, "plan": {}, "x": deep}), "t.rbt")
 
 
-def test_read_file_names_the_path(tmp_path) -> None:
+def test_read_file_names_the_path(tmp_path: Path) -> None:
     path = tmp_path / "tables.rbt"
     path.write_bytes(_encode())
     assert read_file(path).source == str(path)
@@ -246,7 +248,7 @@ def test_an_older_version_is_migrated_through_the_registry() -> None:
     registry = Migrations(current_version=2)
 
     @registry.register(from_version=1)
-    def _v1_to_v2(document):
+    def _v1_to_v2(document: Document) -> Document:
         body = dict(document["body"])
         body["plan"] = {f"v2_{name}": nodes for name, nodes in body["plan"].items()}
         return {"meta": document["meta"], "body": body}
@@ -261,7 +263,7 @@ def test_a_version_without_migration_is_refused() -> None:
     registry = Migrations(current_version=3)
 
     @registry.register(from_version=2)
-    def _v2_to_v3(document):
+    def _v2_to_v3(document: Document) -> Document:
         return document
 
     with pytest.raises(IncompatibleTableError, match="older than this robotd can migrate"):
@@ -272,8 +274,8 @@ def test_a_failing_migration_is_a_clear_error() -> None:
     registry = Migrations(current_version=2)
 
     @registry.register(from_version=1)
-    def _broken(document):
-        return document["meta"]["no such key"]
+    def _broken(document: Document) -> Document:
+        return dict(document["meta"]["no such key"])
 
     with pytest.raises(IncompatibleTableError, match="cannot migrate from format version 1"):
         decode(_encode(), "t.rbt", registry)

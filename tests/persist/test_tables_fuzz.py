@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from typing import Any
 
 import msgpack
 from hypothesis import HealthCheck, given, settings
@@ -77,7 +78,7 @@ bodies = st.fixed_dictionaries(
 
 @FAST
 @given(bodies, plain_values)
-def test_intact_frames_with_arbitrary_contents(body, meta_extra) -> None:
+def test_intact_frames_with_arbitrary_contents(body: Any, meta_extra: Any) -> None:
     # Checksums are right, so only the content checks stand between msgpack and the caller.
     meta = {"robot": "r", "signature": SIGNATURE, "learners": {}, "history": [],
             "extra": meta_extra}
@@ -102,7 +103,7 @@ learner_like = st.fixed_dictionaries({
 
 @FAST
 @given(st.dictionaries(st.text(max_size=3), learner_like, max_size=2))
-def test_intact_frames_with_learner_shaped_garbage(tables) -> None:
+def test_intact_frames_with_learner_shaped_garbage(tables: Any) -> None:
     meta = {"robot": "r", "signature": SIGNATURE, "learners": {}, "history": []}
     meta_b = msgpack.packb(meta, use_bin_type=True)
     body_b = msgpack.packb({"tables": tables, "plan": {}}, use_bin_type=True)

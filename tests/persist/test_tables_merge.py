@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 
 from robotd.persist import IncompatibleTableError, TableSet, diff_tables, merge_tables
@@ -10,7 +12,7 @@ from robotd.persist.merge import merge_learner, merge_nodes
 from .tables_helpers import SIGNATURE, make_tables
 
 
-def _learner(q, ltm=(), **extra):
+def _learner(q: Any, ltm: Any = (), **extra: Any) -> dict[str, Any]:
     return {"kind": "spql", "n_actions": 2, "params": {"alpha": 0.1}, "q": [list(e) for e in q],
             "ltm": [list(e) for e in ltm], **extra}
 

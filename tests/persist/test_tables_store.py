@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import errno
 import os
+from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -15,14 +17,14 @@ from robotd.persist import (
     TableStore,
 )
 
-from .tables_helpers import SIGNATURE, make_tables, plain, rewrite_header
+from .tables_helpers import SIGNATURE, learner_of, loaded, make_tables, plain, rewrite_header
 
 
 class Events:
     def __init__(self) -> None:
-        self.seen: list[tuple[str, dict]] = []
+        self.seen: list[tuple[str, dict[str, Any]]] = []
 
-    def __call__(self, kind: str, detail: dict) -> None:
+    def __call__(self, kind: str, detail: dict[str, Any]) -> None:
         self.seen.append((kind, detail))
 
     @property
@@ -30,50 +32,50 @@ class Events:
         return [kind for kind, _ in self.seen]
 
 
-def _names(folder) -> list[str]:
+def _names(folder: Path) -> list[str]:
     return sorted(os.listdir(folder))
 
 
-def test_a_missing_state_dir_is_created_and_starts_fresh(tmp_path) -> None:
+def test_a_missing_state_dir_is_created_and_starts_fresh(tmp_path: Path) -> None:
     store = TableStore(tmp_path / "a" / "b")
     result = store.load()
     assert result.file is None and result.tables is None and result.events == []
     assert (tmp_path / "a" / "b").is_dir()
 
 
-def test_generations_and_the_backup(tmp_path) -> None:
+def test_generations_and_the_backup(tmp_path: Path) -> None:
     store = TableStore(tmp_path)
     first = store.save(make_tables(1))
     second = store.save(make_tables(2))
     assert (first.generation, second.generation) == (1, 2)
     assert _names(tmp_path) == ["tables.rbt", "tables.rbt.prev"]
-    loaded = TableStore(tmp_path).load(expected_signature=SIGNATURE)
-    assert loaded.file.header.generation == 2
-    assert loaded.tables.tables == plain(make_tables(2).tables)
-    assert loaded.path == str(tmp_path / "tables.rbt")
+    result = TableStore(tmp_path).load(expected_signature=SIGNATURE)
+    assert loaded(result).header.generation == 2
+    assert loaded(result).tables.tables == plain(make_tables(2).tables)
+    assert result.path == str(tmp_path / "tables.rbt")
     # The backup is exactly the previous generation.
     os.replace(tmp_path / "tables.rbt.prev", tmp_path / "tables.rbt")
-    assert TableStore(tmp_path).load().tables.tables == plain(make_tables(1).tables)
+    assert loaded(TableStore(tmp_path).load()).tables.tables == plain(make_tables(1).tables)
 
 
-def test_created_time_is_kept_and_generation_continues_across_stores(tmp_path) -> None:
+def test_created_time_is_kept_and_generation_continues_across_stores(tmp_path: Path) -> None:
     clock = iter([100.0, 200.0, 300.0])
     TableStore(tmp_path, wall_clock=lambda: next(clock)).save(make_tables())
     store = TableStore(tmp_path, wall_clock=lambda: next(clock))
     store.save(make_tables())  # no load first: the generation is read from the disk
-    header = TableStore(tmp_path).load().file.header
+    header = loaded(TableStore(tmp_path).load()).header
     assert (header.generation, header.created_s, header.saved_s) == (2, 100.0, 200.0)
 
 
-def test_robot_id_is_stamped_when_the_tables_name_none(tmp_path) -> None:
+def test_robot_id_is_stamped_when_the_tables_name_none(tmp_path: Path) -> None:
     store = TableStore(tmp_path, robot_id="robot-b")
     store.save(make_tables(robot_id=""))
-    assert store.load().tables.robot_id == "robot-b"
+    assert loaded(store.load()).tables.robot_id == "robot-b"
     store.save(make_tables(robot_id="robot-a"))
-    assert store.load().tables.robot_id == "robot-a"
+    assert loaded(store.load()).tables.robot_id == "robot-a"
 
 
-def test_a_damaged_main_file_falls_back_to_the_backup_and_is_kept(tmp_path) -> None:
+def test_a_damaged_main_file_falls_back_to_the_backup_and_is_kept(tmp_path: Path) -> None:
     store = TableStore(tmp_path)
     store.save(make_tables(1))
     store.save(make_tables(2))
@@ -82,7 +84,7 @@ def test_a_damaged_main_file_falls_back_to_the_backup_and_is_kept(tmp_path) -> N
     (tmp_path / "tables.rbt").write_bytes(damaged)
     events = Events()
     result = TableStore(tmp_path, on_event=events, wall_clock=lambda: 0.0).load()
-    assert result.file.header.generation == 1
+    assert loaded(result).header.generation == 1
     assert result.used_backup
     assert events.kinds == ["tables_corrupt", "tables_backup_used"]
     assert result.events == events.seen
@@ -95,7 +97,7 @@ def test_a_damaged_main_file_falls_back_to_the_backup_and_is_kept(tmp_path) -> N
     assert _names(tmp_path) == ["tables.rbt.corrupt-19700101T000000Z", "tables.rbt.prev"]
 
 
-def test_the_next_save_after_a_fallback_keeps_the_good_backup(tmp_path) -> None:
+def test_the_next_save_after_a_fallback_keeps_the_good_backup(tmp_path: Path) -> None:
     store = TableStore(tmp_path)
     store.save(make_tables(1))
     store.save(make_tables(2))
@@ -103,14 +105,14 @@ def test_the_next_save_after_a_fallback_keeps_the_good_backup(tmp_path) -> None:
     damaged[-1] ^= 1  # the header is intact: its generation is known and not reused
     (tmp_path / "tables.rbt").write_bytes(damaged)
     store = TableStore(tmp_path)
-    assert store.load().file.header.generation == 1
+    assert loaded(store.load()).header.generation == 1
     store.save(make_tables(3))
-    assert store.load().file.header.generation == 3
+    assert loaded(store.load()).header.generation == 3
     os.replace(tmp_path / "tables.rbt.prev", tmp_path / "tables.rbt")
-    assert TableStore(tmp_path).load().tables.tables == plain(make_tables(1).tables)
+    assert loaded(TableStore(tmp_path).load()).tables.tables == plain(make_tables(1).tables)
 
 
-def test_both_damaged_starts_fresh_and_keeps_both(tmp_path) -> None:
+def test_both_damaged_starts_fresh_and_keeps_both(tmp_path: Path) -> None:
     (tmp_path / "tables.rbt").write_bytes(b"")
     (tmp_path / "tables.rbt.prev").write_bytes(b"\x89RBT\r\n\x1a\nxx")
     events = Events()
@@ -121,7 +123,7 @@ def test_both_damaged_starts_fresh_and_keeps_both(tmp_path) -> None:
                                 "tables.rbt.prev.corrupt-19700101T000000Z"]
 
 
-def test_moving_aside_never_overwrites_an_earlier_copy(tmp_path) -> None:
+def test_moving_aside_never_overwrites_an_earlier_copy(tmp_path: Path) -> None:
     for content in (b"first", b"second", b"third"):
         (tmp_path / "tables.rbt").write_bytes(content)
         TableStore(tmp_path, wall_clock=lambda: 0.0).load()
@@ -131,18 +133,18 @@ def test_moving_aside_never_overwrites_an_earlier_copy(tmp_path) -> None:
     assert (tmp_path / f"{stamp}-2").read_bytes() == b"third"
 
 
-def test_a_missing_main_file_uses_the_backup(tmp_path) -> None:
+def test_a_missing_main_file_uses_the_backup(tmp_path: Path) -> None:
     store = TableStore(tmp_path)
     store.save(make_tables(1))
     store.save(make_tables(2))
     (tmp_path / "tables.rbt").unlink()
     events = Events()
     result = TableStore(tmp_path, on_event=events).load()
-    assert result.file.header.generation == 1
+    assert loaded(result).header.generation == 1
     assert events.seen[0][1]["reason"] == "the current file is missing"
 
 
-def test_another_signature_is_refused_and_nothing_moves(tmp_path) -> None:
+def test_another_signature_is_refused_and_nothing_moves(tmp_path: Path) -> None:
     TableStore(tmp_path).save(make_tables())
     before = (tmp_path / "tables.rbt").read_bytes()
     other = {**SIGNATURE, "states": {"gamma": 11, "delta": 12, "box_band": 4},
@@ -157,7 +159,7 @@ def test_another_signature_is_refused_and_nothing_moves(tmp_path) -> None:
     assert _names(tmp_path) == ["tables.rbt"]
 
 
-def test_a_newer_format_is_refused_and_nothing_moves(tmp_path) -> None:
+def test_a_newer_format_is_refused_and_nothing_moves(tmp_path: Path) -> None:
     TableStore(tmp_path).save(make_tables())
     newer = rewrite_header((tmp_path / "tables.rbt").read_bytes(), version=9)
     (tmp_path / "tables.rbt").write_bytes(newer)
@@ -167,7 +169,7 @@ def test_a_newer_format_is_refused_and_nothing_moves(tmp_path) -> None:
 
 
 def test_save_moves_a_foreign_current_file_aside_instead_of_making_it_the_backup(
-        tmp_path) -> None:
+        tmp_path: Path) -> None:
     store = TableStore(tmp_path, wall_clock=lambda: 0.0)
     store.save(make_tables(1))
     store.save(make_tables(2))
@@ -177,10 +179,10 @@ def test_save_moves_a_foreign_current_file_aside_instead_of_making_it_the_backup
     assert [kind for kind, _ in result.events] == ["tables_corrupt"]
     assert (tmp_path / "tables.rbt.prev").read_bytes() == prev
     assert (tmp_path / "tables.rbt.corrupt-19700101T000000Z").read_bytes() == b"bit rot"
-    assert store.load().file.header.generation == 3
+    assert loaded(store.load()).header.generation == 3
 
 
-def test_stale_temporary_files_are_removed_on_load(tmp_path) -> None:
+def test_stale_temporary_files_are_removed_on_load(tmp_path: Path) -> None:
     TableStore(tmp_path).save(make_tables())
     (tmp_path / "tables.rbt.tmp").write_bytes(b"half a save")
     (tmp_path / "tables.rbt.prev.tmp").write_bytes(b"half a link")
@@ -188,8 +190,9 @@ def test_stale_temporary_files_are_removed_on_load(tmp_path) -> None:
     assert _names(tmp_path) == ["tables.rbt"]
 
 
-def test_without_hard_links_the_backup_is_a_copy(tmp_path, monkeypatch) -> None:
-    def no_link(src, dst, **kw):
+def test_without_hard_links_the_backup_is_a_copy(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def no_link(src: Any, dst: Any, **kw: Any) -> None:
         raise OSError(errno.EPERM, "Operation not permitted")
 
     store = TableStore(tmp_path)
@@ -198,16 +201,17 @@ def test_without_hard_links_the_backup_is_a_copy(tmp_path, monkeypatch) -> None:
     store.save(make_tables(2))
     (tmp_path / "tables.rbt").write_bytes(b"x")
     result = TableStore(tmp_path, wall_clock=lambda: 0.0).load()  # move aside by rename
-    assert result.file.header.generation == 1
+    assert loaded(result).header.generation == 1
     assert (tmp_path / "tables.rbt.corrupt-19700101T000000Z").read_bytes() == b"x"
 
 
-def test_a_failed_save_leaves_the_files_as_they_were(tmp_path, monkeypatch) -> None:
+def test_a_failed_save_leaves_the_files_as_they_were(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     store = TableStore(tmp_path)
     store.save(make_tables(1))
     before = _names(tmp_path), (tmp_path / "tables.rbt").read_bytes()
 
-    def full_disk(fd):
+    def full_disk(fd: int) -> None:
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(os, "fsync", full_disk)
@@ -218,17 +222,17 @@ def test_a_failed_save_leaves_the_files_as_they_were(tmp_path, monkeypatch) -> N
     assert store.save(make_tables(2)).generation == 2
 
 
-def test_unencodable_tables_fail_before_touching_the_disk(tmp_path) -> None:
+def test_unencodable_tables_fail_before_touching_the_disk(tmp_path: Path) -> None:
     store = TableStore(tmp_path)
     store.save(make_tables(1))
     bad = make_tables(2)
-    bad.tables["approach"]["oops"] = {1, 2}
+    learner_of(bad, "approach")["oops"] = {1, 2}
     with pytest.raises(TableError, match="cannot encode"):
         store.save(bad)
     assert _names(tmp_path) == ["tables.rbt"]
 
 
-def test_check_writable(tmp_path, monkeypatch) -> None:
+def test_check_writable(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     TableStore(tmp_path / "new").check_writable()
     assert _names(tmp_path / "new") == []
     (tmp_path / "file").write_text("x")
@@ -238,7 +242,7 @@ def test_check_writable(tmp_path, monkeypatch) -> None:
         TableStore(tmp_path / "file" / "sub").check_writable()
     real_open = os.open
 
-    def read_only(path, flags, *args):
+    def read_only(path: Any, flags: int, *args: Any) -> int:
         if str(path).endswith(".robotd-write-test"):
             raise OSError(errno.EROFS, "Read-only file system")
         return real_open(path, flags, *args)
@@ -249,7 +253,7 @@ def test_check_writable(tmp_path, monkeypatch) -> None:
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes to read-only directories")
-def test_check_writable_on_a_read_only_directory(tmp_path) -> None:
+def test_check_writable_on_a_read_only_directory(tmp_path: Path) -> None:
     folder = tmp_path / "ro"
     folder.mkdir()
     folder.chmod(0o500)
@@ -260,7 +264,7 @@ def test_check_writable_on_a_read_only_directory(tmp_path) -> None:
         folder.chmod(0o700)
 
 
-def test_the_lock_is_exclusive_and_names_the_holder(tmp_path) -> None:
+def test_the_lock_is_exclusive_and_names_the_holder(tmp_path: Path) -> None:
     with TableStore(tmp_path) as first:
         first.lock()
         first.lock()  # idempotent
@@ -272,7 +276,7 @@ def test_the_lock_is_exclusive_and_names_the_holder(tmp_path) -> None:
     second.close()
 
 
-def test_read_current_moves_nothing(tmp_path) -> None:
+def test_read_current_moves_nothing(tmp_path: Path) -> None:
     store = TableStore(tmp_path)
     store.save(make_tables(1))
     store.save(make_tables(2))
@@ -288,8 +292,8 @@ def test_read_current_moves_nothing(tmp_path) -> None:
         store.read_current()
 
 
-def test_a_failing_event_callback_does_not_break_loading(tmp_path) -> None:
-    def broken(kind, detail):
+def test_a_failing_event_callback_does_not_break_loading(tmp_path: Path) -> None:
+    def broken(kind: str, detail: dict[str, Any]) -> None:
         raise RuntimeError("telemetry is down")
 
     (tmp_path / "tables.rbt").write_bytes(b"junk")
