@@ -8,8 +8,12 @@ The rule, per learner present in both (docs/tables.md has the worked example):
   shortest-path boosts or the initial values) the plain mean is taken.
 * LTM: the union of edges ``(s, a, s')``; an edge in both gets the counts added and the
   reliabilities averaged weighted by their counts (plain mean when both are 0).
-* everything else (``params``, counters, keys persist does not know): this robot's value; a
-  key only the file has is taken from the file.
+* the other parts of the learners' format (``robotd.learn/1``, docs/learning.md):
+  ``counters`` add (pooled experience); ``goals`` and ``terminals`` are united; ``rewards``
+  rows ``[s, mean reward, entries]`` are weighted by entries (entries add); Dyna's ``model``
+  rows ``[s, a, r, s', done]`` are united by ``(s, a)``, this robot's outcome winning.
+* everything else (``params``, ``format``, keys persist does not know): this robot's value;
+  a key only the file has is taken from the file.
 
 Learners only one side has are kept as they are.  The DBM trees merge by the same rule: nodes
 are matched by their path of ``(pf, action_pattern)`` keys, counts add, reliabilities are
@@ -23,13 +27,13 @@ prove.
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from robotd.persist.errors import IncompatibleTableError
 from robotd.persist.format import TableSet
-from robotd.persist.plain import describe, key_path, thaw
+from robotd.persist.plain import describe, freeze, key_path, thaw
 from robotd.persist.schema import iter_ltm, iter_q, node_key
 
 
@@ -58,7 +62,7 @@ def merge_learner(here: Mapping[str, Any], incoming: Mapping[str, Any], where: s
                   report: MergeReport | None = None) -> dict[str, Any]:
     """One learner's state merged from ``here`` (this robot) and ``incoming`` (the file)."""
     report = MergeReport() if report is None else report
-    for key in ("kind", "n_actions"):
+    for key in ("kind", "n_actions", "format"):
         if key in here and key in incoming and here[key] != incoming[key]:
             raise IncompatibleTableError(
                 f"{where}: cannot merge: {key} is {describe(here[key])} here, "
@@ -69,7 +73,75 @@ def merge_learner(here: Mapping[str, Any], incoming: Mapping[str, Any], where: s
         merged["q"] = _merge_q(here, incoming, where, report)
     if "ltm" in here or "ltm" in incoming:
         merged["ltm"] = _merge_ltm(here, incoming, where, report)
+    for key, rule in _EXTRA_RULES.items():
+        if key in here and key in incoming:
+            merged[key] = rule(here[key], incoming[key], key_path(where, key))
     return merged
+
+
+def _rows(value: Any, width: int, where: str) -> list[list[Any]]:
+    if not (isinstance(value, list)
+            and all(isinstance(row, list) and len(row) == width for row in value)):
+        raise IncompatibleTableError(f"{where}: cannot merge: expected rows of {width} values")
+    return value
+
+
+def _frozen(value: Any, where: str) -> Hashable:
+    try:
+        return freeze(value)
+    except TypeError as exc:
+        raise IncompatibleTableError(f"{where}: cannot merge: {exc}") from None
+
+
+def _union(here: Any, incoming: Any, where: str) -> list[Any]:
+    if not (isinstance(here, list) and isinstance(incoming, list)):
+        raise IncompatibleTableError(f"{where}: cannot merge: expected lists of states")
+    merged = {_frozen(state, where): state for state in here}
+    for state in incoming:
+        merged.setdefault(_frozen(state, where), state)
+    return list(merged.values())
+
+
+def _counters(here: Any, incoming: Any, where: str) -> dict[str, Any]:
+    if not (isinstance(here, Mapping) and isinstance(incoming, Mapping)):
+        raise IncompatibleTableError(f"{where}: cannot merge: expected maps of counters")
+    merged = dict(incoming)
+    merged.update(here)
+    for name in here.keys() & incoming.keys():
+        a, b = here[name], incoming[name]
+        if (isinstance(a, int) and isinstance(b, int)
+                and not isinstance(a, bool) and not isinstance(b, bool)):
+            merged[name] = a + b
+    return merged
+
+
+def _rewards(here: Any, incoming: Any, where: str) -> list[Any]:
+    rows: dict[Hashable, list[Any]] = {}
+    for row in _rows(here, 3, where):
+        rows[_frozen(row[0], where)] = list(row)
+    for state, mean, entries in _rows(incoming, 3, where):
+        mine = rows.get(_frozen(state, where))
+        if mine is None:
+            rows[_frozen(state, where)] = [state, mean, entries]
+        elif all(isinstance(v, int | float) for v in (mine[1], mine[2], mean, entries)):
+            mine[1] = _weighted(mine[1], mine[2], mean, entries)
+            mine[2] += entries
+    return list(rows.values())
+
+
+def _model(here: Any, incoming: Any, where: str) -> list[Any]:
+    rows: dict[tuple[Hashable, Any], list[Any]] = {}
+    for row in _rows(here, 5, where):
+        rows[(_frozen(row[0], where), row[1])] = row
+    for row in _rows(incoming, 5, where):
+        rows.setdefault((_frozen(row[0], where), row[1]), row)
+    return list(rows.values())
+
+
+_EXTRA_RULES: dict[str, Callable[[Any, Any, str], Any]] = {
+    "counters": _counters, "goals": _union, "terminals": _union, "rewards": _rewards,
+    "model": _model,
+}
 
 
 def _merge_q(here: Mapping[str, Any], incoming: Mapping[str, Any], where: str,
