@@ -17,6 +17,7 @@ import collections
 import contextlib
 import logging
 import os
+import select
 import threading
 import time
 from collections.abc import Callable
@@ -39,7 +40,7 @@ SerialFactory = Callable[[], Any]  # returns an open pyserial-like port
 class LinkTiming:
     """The link's time constants (tests shorten them; the defaults suit the real board)."""
 
-    status_hz: float = 50.0  # stream rate asked of the board; 0: poll every keepalive
+    status_hz: float = 20.0  # stream rate asked of the board; 0: poll every keepalive
     keepalive_s: float = 0.1  # wheel speeds are re-sent this often (board watchdog: 0.3 s)
     ack_timeout_s: float = 0.05  # a command not acknowledged by then is sent again ...
     retries: int = 3  # ... at most this many times
@@ -139,6 +140,8 @@ class SerialLink:
         self._backoff_s = self.timing.backoff_min_s
         self._next_attempt_s = 0.0
         self._bad_times: collections.deque[tuple[float, str]] = collections.deque()
+        self._port_fd: int | None = None
+        self._wake_r = self._wake_w = -1  # the tick's wake-up pipe, while open
 
     # --- lifecycle (called by the devices) ------------------------------------------------
 
@@ -149,11 +152,15 @@ class SerialLink:
             if self._users > 1:
                 return
         self._first_status.clear()
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_r, False)
+        os.set_blocking(self._wake_w, False)
         try:
             self._connect(time.monotonic())
         except (serial.SerialException, OSError, ValueError) as exc:
             with self._lock:
                 self._users -= 1
+            self._close_wake_pipe()
             raise HalError(f"cannot open serial port {self.port_url}: {_reason(exc)}") from exc
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="robotd-serial", daemon=True)
@@ -170,9 +177,18 @@ class SerialLink:
                 return
             self._users = 0
         self._stop.set()
+        self._wake()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
+        self._close_wake_pipe()
+
+    def _close_wake_pipe(self) -> None:
+        with self._lock:
+            fds, self._wake_r, self._wake_w = (self._wake_r, self._wake_w), -1, -1
+        for fd in fds:
+            if fd >= 0:
+                os.close(fd)
 
     # --- tick side: never blocks ------------------------------------------------------------
 
@@ -192,16 +208,20 @@ class SerialLink:
         with self._lock:
             if not self._handshaken:
                 return
-            if self._targets.wheels != (left_mm_s, right_mm_s):
-                self._targets.wheels = (left_mm_s, right_mm_s)
-                self._targets.wheels_dirty = True
+            if self._targets.wheels == (left_mm_s, right_mm_s):
+                return
+            self._targets.wheels = (left_mm_s, right_mm_s)
+            self._targets.wheels_dirty = True
+        self._wake()
 
     def set_pantilt(self, pan_cdeg: int, tilt_cdeg: int) -> None:
         """Ask for head angles; kept and re-sent after a reconnect."""
         with self._lock:
-            if self._targets.pantilt != (pan_cdeg, tilt_cdeg):
-                self._targets.pantilt = (pan_cdeg, tilt_cdeg)
-                self._targets.pantilt_dirty = True
+            if self._targets.pantilt == (pan_cdeg, tilt_cdeg):
+                return
+            self._targets.pantilt = (pan_cdeg, tilt_cdeg)
+            self._targets.pantilt_dirty = True
+        self._wake()
 
     def wheel_target(self) -> tuple[int, int]:
         """The wheel speeds the link is currently sending."""
@@ -239,6 +259,7 @@ class SerialLink:
     def _connect(self, now: float) -> None:
         port = self._factory()
         self._port = port
+        self._port_fd = _selectable_fd(port)
         try:
             self._start_handshake(now)
         except BaseException:
@@ -260,7 +281,19 @@ class SerialLink:
 
     def _service(self) -> None:
         port = self._port
-        data = port.read(port.in_waiting or 1)
+        if self._port_fd is not None:
+            # Event-driven: sleep until the port has bytes, the tick changed a target (the
+            # wake pipe), or the next deadline; a fixed 10 ms poll costs ~10x the CPU.
+            now = time.monotonic()
+            timeout_s = min(max(self._next_deadline(now) - now, 0.0), 0.1)
+            ready, _, _ = select.select([self._port_fd, self._wake_r], [], [], timeout_s)
+            if self._wake_r in ready:
+                with contextlib.suppress(BlockingIOError):
+                    os.read(self._wake_r, 512)
+            # A readable port with nothing waiting has hung up: read(1) raises for that.
+            data = (port.read(port.in_waiting or 1) if self._port_fd in ready else b"")
+        else:  # loop://, socket:// and the like: poll with the port's short read timeout
+            data = port.read(port.in_waiting or 1)
         now = time.monotonic()
         if data:
             for item in self._reader.feed(data):
@@ -273,6 +306,30 @@ class SerialLink:
         self._check_timeouts(now)
         if self._port is not None and self._handshaken:
             self._send_due(now)
+
+    def _next_deadline(self, now: float) -> float:
+        timing = self.timing
+        deadlines = [self._last_rx_s + timing.reply_timeout_s]
+        for pending in self._pending.values():
+            deadlines.append(pending.since_s + timing.reply_timeout_s)
+            if pending.tries <= timing.retries:
+                deadlines.append(pending.deadline_s)
+        if self._handshaken:
+            deadlines.append(self._next_keepalive_s)
+            deadlines.append(self._last_status_s + timing.reply_timeout_s)
+            if timing.status_hz > 0:
+                deadlines.append(max(self._last_status_s + 3.0 / timing.status_hz,
+                                     self._next_stream_fix_s))
+        with self._lock:
+            if self._targets.wheels_dirty or self._targets.pantilt_dirty:
+                return now
+        return min(deadlines)
+
+    def _wake(self) -> None:
+        """Wake the I/O thread from the tick (a changed target goes out at once)."""
+        if self._wake_w >= 0:
+            with contextlib.suppress(BlockingIOError, OSError):
+                os.write(self._wake_w, b"!")
 
     def _handle(self, frame: p.RawFrame, now: float) -> None:
         self.stats.frames_rx += 1
@@ -474,6 +531,17 @@ class SerialLink:
             self._handshaken = False
             self._fault = "serial: closed"
             self._snapshot = _replace(self._snapshot, connected=False)
+
+
+def _selectable_fd(port: Any) -> int | None:
+    """The port's file descriptor when select() works on it (a tty), else ``None``."""
+    if not isinstance(port, serial.Serial):  # loop://, socket://, ... are not plain ttys
+        return None
+    try:
+        fd = port.fileno()
+    except (serial.SerialException, OSError, AttributeError):
+        return None
+    return fd if isinstance(fd, int) else None
 
 
 def _replace(snap: BoardSnapshot, **changes: Any) -> BoardSnapshot:
