@@ -141,7 +141,19 @@ def _dijkstra(n_edges: int, repeats: int) -> dict[str, Any]:
             "load_ms": _median(load_ms)}
 
 
-def _step_cost(steps: int) -> dict[str, float]:
+def _interleaved(candidates: dict[str, Callable[[], None]], repeats: int,
+                 per_call: int) -> dict[str, float]:
+    """Median microseconds per unit of each candidate, repeats interleaved (noise is shared)."""
+    times: dict[str, list[float]] = {name: [] for name in candidates}
+    for _ in range(repeats):
+        for name, candidate in candidates.items():
+            started = time.process_time()
+            candidate()
+            times[name].append((time.process_time() - started) / per_call * 1e6)
+    return {name: _median(values) for name, values in times.items()}
+
+
+def _step_cost(steps: int, repeats: int) -> dict[str, float]:
     """Microseconds per act + update, on a fixed random walk of a 10 x 10 grid (no env cost)."""
     env = GridWorld(["S" + "." * 9, *["." * 10] * 8, "." * 9 + "G"])
     rng = np.random.default_rng(0)
@@ -151,37 +163,45 @@ def _step_cost(steps: int) -> dict[str, float]:
         next_state = env.transitions(state, action)[0][1]
         walk.append((state, action, next_state))
         state = next_state if next_state != env.goal else env.start
-    cost: dict[str, float] = {}
-    for name, make in LEARNERS.items():
-        agent = make(4, 0)
-        started = time.process_time()
-        for state, action, next_state in walk:
-            agent.act(state)
-            agent.update(state, action, 0.0, next_state, False)
-        cost[name] = (time.process_time() - started) / steps * 1e6
-    return cost
+
+    def stepper(make: Factory) -> Callable[[], None]:
+        def run_walk() -> None:
+            agent = make(4, 0)
+            for state, action, next_state in walk:
+                agent.act(state)
+                agent.update(state, action, 0.0, next_state, False)
+        return run_walk
+
+    return _interleaved({name: stepper(make) for name, make in LEARNERS.items()}, repeats,
+                        steps)
 
 
-def _table_backends(steps: int) -> dict[str, float]:
+def _table_backends(steps: int, repeats: int) -> dict[str, float]:
     """Q-learning backups on dict-of-list rows vs dict-of-numpy rows (us per backup)."""
     rng = np.random.default_rng(0)
     walk = list(zip(rng.integers(100, size=steps).tolist(), rng.integers(4, size=steps).tolist(),
                     rng.integers(100, size=steps).tolist(), strict=True))
-    lists: dict[int, list[float]] = {s: [0.0] * 4 for s in range(100)}
-    arrays: dict[int, np.ndarray] = {s: np.zeros(4) for s in range(100)}
-    dense = np.zeros((100, 4))
-    timings: dict[str, float] = {}
-    for name, table in (("dict of lists", lists), ("dict of numpy rows", arrays)):
-        started = time.process_time()
+
+    def on_lists() -> None:
+        table: dict[int, list[float]] = {s: [0.0] * 4 for s in range(100)}
         for state, action, next_state in walk:
             row = table[state]
             row[action] += 0.1 * (0.95 * max(table[next_state]) - row[action])
-        timings[name] = (time.process_time() - started) / steps * 1e6
-    started = time.process_time()
-    for state, action, next_state in walk:
-        dense[state, action] += 0.1 * (0.95 * dense[next_state].max() - dense[state, action])
-    timings["dense numpy array"] = (time.process_time() - started) / steps * 1e6
-    return timings
+
+    def on_numpy_rows() -> None:
+        table: dict[int, np.ndarray] = {s: np.zeros(4) for s in range(100)}
+        for state, action, next_state in walk:
+            row = table[state]
+            row[action] += 0.1 * (0.95 * table[next_state].max() - row[action])
+
+    def on_dense_array() -> None:
+        table = np.zeros((100, 4))
+        for state, action, next_state in walk:
+            table[state, action] += 0.1 * (0.95 * table[next_state].max()
+                                           - table[state, action])
+
+    return _interleaved({"dict of lists": on_lists, "dict of numpy rows": on_numpy_rows,
+                         "dense numpy array": on_dense_array}, repeats, steps)
 
 
 def run(quick: bool) -> dict[str, Any]:
@@ -195,8 +215,8 @@ def run(quick: bool) -> dict[str, Any]:
         "tabular": _compare(LEARNERS, seeds, max_episodes, envs),
         "variants": _compare(VARIANTS, seeds, max_episodes, envs),
         "dijkstra": _dijkstra(10_000, repeats),
-        "step_us": _step_cost(20_000 if quick else 100_000),
-        "table_us": _table_backends(20_000 if quick else 100_000),
+        "step_us": _step_cost(10_000, 3 if quick else 9),
+        "table_us": _table_backends(10_000, 3 if quick else 9),
     }
     result["wall_s"] = time.perf_counter() - started
     return result
@@ -233,9 +253,12 @@ def format_table(result: dict[str, Any]) -> str:
                   f"Dijkstra {d['dijkstra_ms']:.1f} ms, whole boost {d['boost_ms']:.1f} ms "
                   f"(medians); state_dict {d['state_dict_ms']:.0f} ms, load "
                   f"{d['load_ms']:.0f} ms"]
-    lines.append("Per step (act + update): " + ", ".join(
-        f"{name} {us:.1f} us" for name, us in result["step_us"].items()))
-    lines.append("Q backup on: " + ", ".join(
-        f"{name} {us:.2f} us" for name, us in result["table_us"].items()))
+    step, table = result["step_us"], result["table_us"]
+    lines.append("Per step (act + update, medians): " + ", ".join(
+        f"{name} {us:.1f} us" for name, us in step.items())
+        + f"; Dyna-Q / SPQL = {step['dyna-q'] / step['spql']:.1f}x")
+    base = table["dict of lists"]
+    lines.append("One Q backup on (medians): " + ", ".join(
+        f"{name} {us:.2f} us ({us / base:.1f}x)" for name, us in table.items()))
     lines.append(f"(measured in {result['wall_s']:.0f} s)")
     return "\n".join(lines)

@@ -28,8 +28,8 @@ class DynaQ(TabularLearner):
 
     Args:
         planning_steps: simulated backups per real step (``n`` in the textbook), >= 0.  With 0
-            this is Q-learning.  10 is a middle choice: the textbook's maze gains little beyond
-            it per planning step, and each step costs as much as a real backup.
+            this is Q-learning.  10 lies between the textbook's 5 and 50; each planned backup
+            costs as much as a real one.
         (others): as :class:`~robotd.learn.base.TabularLearner`.
     """
 

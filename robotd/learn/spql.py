@@ -67,7 +67,7 @@ class SPQL(TabularLearner):
             >= 0 (default 0.5).
         reward_threshold: a reward above this makes its next state a goal (default 0.5, for
             the convention of reward 1 at the goal and 0 elsewhere).
-        max_ltm_edges: the LTM's bound, >= 1 (default 20000: a few MB, and a pass over all of
+        max_ltm_edges: the LTM's bound, >= 1 (default 20000: ~6 MB, and a pass over all of
             it within a few ticks' budget on the target; see the benchmark).
         reliability_weighted: cost edges by ``-ln(reliability)`` as well as by the discount
             (default True; the paper variant counts hops only).
