@@ -151,3 +151,29 @@ def test_board_fault_bits_reach_the_devices(linked, wait_for) -> None:
     assert hal.drive.fault is None
     plant.bumper_contacts = (True, False)
     assert wait_for(lambda: hal.drive.bumpers() == (True, False))
+
+
+def test_ports_select_cannot_watch_fall_back_to_polling(settings, wait_for, fast_timing,
+                                                       monkeypatch) -> None:
+    monkeypatch.setattr("robotd.hal.serial_link._selectable_fd", lambda port: None)
+    with PtyBoard(KinematicPlant()) as board:
+        drive = create_robot(HalUrl.parse(f"serial://{board.path}"), settings,
+                             timing=fast_timing).drive
+        with drive:
+            drive.set_wheel_speeds(80.0, 80.0)
+            assert wait_for(lambda: board.firmware.wheel_command == (80, 80))
+            assert wait_for(lambda: drive.odometry().left_mm > 5)
+            board.vanish()
+            assert wait_for(lambda: drive.fault is not None)
+            board.come_back()
+            assert wait_for(lambda: drive.fault is None)
+
+
+def test_loop_url_opens_through_serial_for_url(settings, wait_for, fast_timing) -> None:
+    # loop:// echoes the host's own commands: frames arrive, but nothing answers the PING.
+    # The whole pyserial URL path (and the polled reading) is exercised.
+    drive = create_robot(HalUrl.parse("serial://loop://"), settings, timing=fast_timing).drive
+    with drive:
+        assert wait_for(lambda: drive.fault == "serial: PING not acknowledged for 0.3 s "
+                                               "(reconnecting)")
+        assert drive.link.stats.frames_rx > 0

@@ -57,7 +57,8 @@ def test_a_healthy_link_drives_reads_odometry_head_and_battery(linked, wait_for)
     status = hal.power.status()
     assert abs(status.voltage_v - plant.voltage_v) < 0.01 and not status.charging
     odo = drive.odometry()
-    assert abs(odo.left_mm - plant.distance_mm[0]) < 5  # the stream is at most 20 ms old
+    # The stream (20 Hz) is at most 50 ms old: 7.5 mm at 150 mm/s.
+    assert abs(odo.left_mm - plant.distance_mm[0]) < 10
     # The keepalive keeps the board's watchdog fed while the speed does not change.
     assert wait_for(lambda: drive.link.stats.frames_tx > 12, 1.0)
     assert not board.firmware.watchdog_tripped
