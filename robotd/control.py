@@ -130,7 +130,8 @@ class ControlServer:
 
         A built-in command keeps its own fields (``mode`` takes ``mode``); a new command
         takes the ``params`` given (none by default).  The handler gets the validated fields
-        only; it raises a RobotdError for a clear ``{"ok": false, "error": ...}``.
+        only; it fails with a clear ``{"ok": false, "error": ...}`` by raising a RobotdError
+        or by returning ``{"ok": False, "error": ...}`` itself.
         """
         if not cmd or not cmd.isidentifier():
             raise ValueError(f"command name {cmd!r} is not an identifier")
@@ -327,6 +328,8 @@ class ControlServer:
         except Exception as exc:  # a handler bug must not stop the daemon
             log.exception("control: handler of %r failed", cmd)
             return _error(f"internal error in {cmd!r}: {type(exc).__name__}: {exc}", **extra)
+        if result and result.get("ok") is False:  # a handler may also answer a failure
+            return _error(str(result.get("error") or f"{cmd} failed"), **extra)
         reply: dict[str, Any] = {"ok": True}
         if result:
             reply.update((k, v) for k, v in result.items() if k not in RESERVED_REPLY_KEYS)

@@ -16,8 +16,8 @@ Why it never slows the loop:
   a few per tick; an overflow drops the oldest and the next event says how many were lost;
 * ``LINGER`` is 0, so closing never waits for a subscriber that went away.
 
-The topics are staggered (``asm`` and ``learn`` start half an interval late) so that at the
-default rates no tick encodes more than two messages.
+The topics are staggered (``asm`` and ``learn`` start half an interval after their first
+``publish``) so that at the default rates no tick encodes more than two messages.
 """
 
 from __future__ import annotations
@@ -59,16 +59,18 @@ class _Bucket:
 
     __slots__ = ("capacity", "last_s", "rate_hz", "tokens")
 
-    def __init__(self, rate_hz: float, capacity: float, tokens: float, now_s: float) -> None:
+    def __init__(self, rate_hz: float, capacity: float, tokens: float) -> None:
         self.rate_hz = rate_hz
         self.capacity = capacity
         self.tokens = tokens
-        self.last_s = now_s
+        self.last_s: float | None = None  # the clock starts at the first question
 
     def ready(self, now_s: float) -> bool:
         """Whether a message may go now (refills, does not take)."""
         if self.rate_hz <= 0:
             return False
+        if self.last_s is None:
+            self.last_s = now_s
         elapsed_s = now_s - self.last_s
         if elapsed_s > 0:
             self.tokens = min(self.capacity, self.tokens + elapsed_s * self.rate_hz)
@@ -150,11 +152,10 @@ class TelemetryPublisher:
             self._release_context()
             raise
         self._sock = sock
-        now_s = self._clock.monotonic()
         for topic in TOPICS:
             rate_hz = float(self.config.rates_hz.get(topic, 0.0))
             capacity = max(1.0, min(rate_hz, float(EVENT_BURST_MAX))) if topic == "event" else 1.0
-            self._buckets[topic] = _Bucket(rate_hz, capacity, _INITIAL_TOKENS[topic], now_s)
+            self._buckets[topic] = _Bucket(rate_hz, capacity, _INITIAL_TOKENS[topic])
         return self._endpoint
 
     @property
@@ -193,19 +194,23 @@ class TelemetryPublisher:
 
     # --- publishing -----------------------------------------------------------------------
 
-    def due(self, topic: str) -> bool:
-        """Whether :meth:`publish` would send ``topic`` now: skip building its fields if not."""
+    def due(self, topic: str, now_s: float | None = None) -> bool:
+        """Whether :meth:`publish` would send ``topic`` now: skip building its fields if not.
+
+        ``now_s`` is the clock's monotonic time if the caller has it already (the tick does).
+        """
         bucket = self._buckets.get(topic)
         if bucket is None:
             return self._unknown(topic)
-        return bucket.ready(self._clock.monotonic())
+        return bucket.ready(self._clock.monotonic() if now_s is None else now_s)
 
-    def publish(self, topic: str, fields: Mapping[str, Any]) -> bool:
+    def publish(self, topic: str, fields: Mapping[str, Any], now_s: float | None = None) -> bool:
         """Send one message on ``topic`` if its rate allows; True if it was handed to ZeroMQ.
 
         ``fields`` are the topic's keys (plain data; numpy values are converted).  A field
         named like a header key is a programming error (ValueError).  ``event`` messages are
-        queued instead (see :meth:`event`).  After :meth:`close` this does nothing.
+        queued instead (see :meth:`event`).  ``now_s`` (the clock's monotonic time) becomes
+        ``mono``.  After :meth:`close` this does nothing.
         """
         sock = self._require_open()
         if sock is None:
@@ -216,14 +221,15 @@ class TelemetryPublisher:
         bucket = self._buckets.get(topic)
         if bucket is None:
             return self._unknown(topic)
-        now_s = self._clock.monotonic()
+        if now_s is None:
+            now_s = self._clock.monotonic()
         if self._events:
             self._drain_events(sock, now_s)
-        if not bucket.ready(now_s):
-            return False
         if not HEADER_KEYS.isdisjoint(fields):
             raise ValueError(f"telemetry fields of {topic!r} use header keys "
                              f"{sorted(HEADER_KEYS.intersection(fields))}")
+        if not bucket.ready(now_s):
+            return False
         bucket.tokens -= 1.0
         seq = self._seq[topic] + 1
         self._seq[topic] = seq
@@ -235,10 +241,11 @@ class TelemetryPublisher:
         return self._send(sock, topic, payload)
 
     def event(self, kind: str, message: str, *, level: str = "info",
-              data: Mapping[str, Any] | None = None) -> None:
+              data: Mapping[str, Any] | None = None, **details: Any) -> None:
         """Queue an event and send what the event rate allows now.
 
-        Events are never dropped by the rate limit; only when more than
+        ``data`` and any keyword ``details`` (``device="camera"``) go into the event's
+        ``data`` map.  Events are never dropped by the rate limit; only when more than
         :data:`EVENT_QUEUE_MAX` wait does the oldest go (counted, and reported in the next
         event's ``dropped``).
         """
@@ -246,8 +253,8 @@ class TelemetryPublisher:
         if sock is None:
             return
         fields: dict[str, Any] = {"kind": kind, "level": level, "message": message}
-        if data is not None:
-            fields["data"] = dict(data)
+        if data is not None or details:
+            fields["data"] = {**(data or {}), **details}
         self._queue_event(fields)
         self._drain_events(sock, self._clock.monotonic())
 
@@ -353,3 +360,6 @@ class TelemetryPublisher:
         snapshot, and drops updates whose ``seq`` is not above the snapshot's.
         """
         return {topic: decode_payload(data) for topic, data in self._last.items()}
+
+
+Telemetry = TelemetryPublisher  # the short name the daemon uses

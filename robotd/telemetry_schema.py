@@ -44,21 +44,22 @@ class HealthFields(TypedDict):
     """``health``: is the loop keeping time, and are the devices well."""
 
     tick: int  # ticks since start
-    tick_hz: float  # measured tick rate
-    tick_target_hz: float
+    rate_hz: float  # measured tick rate
+    target_hz: float  # the configured tick rate
     overruns: int  # ticks (since start) that took longer than one period
-    tick_ms_p50: float  # tick duration, median over the last window
+    tick_ms_p50: float  # tick duration, median over the recent window
     tick_ms_p99: float
-    cpu_pct: float  # process CPU, percent of one core
-    rss_mb: float  # resident memory
-    uptime_s: float
-    mode: Literal["learn", "run"]
-    paused: bool
+    cpu_pct: float  # process CPU over the last interval, percent of one core
+    rss_kb: int  # resident memory
     faults: dict[str, str]  # device name -> what is wrong; empty when healthy
-    battery_v: float | None
-    battery_frac: float | None  # 0 empty .. 1 full
-    charging: bool
-    telemetry: NotRequired[TelemetryStats]  # filled in by the publisher
+    mode: str  # learn or run
+    paused: bool
+    battery_v: float | None  # None: no reading yet
+    telemetry: TelemetryStats  # filled in by the publisher
+    episode: NotRequired[int]
+    uptime_s: NotRequired[float]
+    battery_frac: NotRequired[float | None]  # 0 empty .. 1 full
+    charging: NotRequired[bool]
 
 
 class Detection(TypedDict):
@@ -69,57 +70,73 @@ class Detection(TypedDict):
     distance_m: float
     area_px: int
     confidence: float  # 0 .. 1
+    centroid_px: NotRequired[list[float]]  # [x, y]
+    bbox_px: NotRequired[list[int]]  # [x, y, width, height]
 
 
 class ObjectBelief(TypedDict):
     """What a logical sensor (grid Bayesian filter) believes about one object."""
 
-    known: bool  # peak mass above the filter's known threshold
-    state: int | None  # the discrete state (bearing bin, paper Fig. 7), None when not known
-    bearing_deg: float | None  # most probable bearing, robot frame
-    peak: float  # probability mass of the most probable state
-    in_view: bool  # whether the object is detected in the current frame
+    bearing_state: str  # the discrete bearing state's name, or "unknown"
+    distance_band: str  # the distance band's name, or "unknown"
+    bearing_deg: float | None  # most probable bearing, robot frame; None when not known
+    distance_m: float | None
+    certainty: float  # belief mass near the most probable bearing, 0 .. 1
+    visible: bool  # detected in the last frame
 
 
 class PerceptionFields(TypedDict):
     """``perception``: detections, the logical sensors' beliefs and the discrete states."""
 
-    tick: int
-    frame_seq: int | None  # the camera frame these detections came from
-    pan_deg: float
-    tilt_deg: float
     detections: list[Detection]
     objects: dict[str, ObjectBelief]  # label -> belief
-    states: dict[str, int | None]  # internal state name (gamma, delta, ...) -> discrete value
-    beliefs: NotRequired[dict[str, list[float]]]  # label -> probability of each discrete state
+    paper: dict[str, int | None]  # the paper's state variables (gamma, delta) -> state index
+    # label -> the bearing marginal, one byte per sector from -180 deg, scaled so the peak
+    # is 255: small on the wire (and cheap to encode), enough to plot
+    beliefs: dict[str, bytes]
+    belief_sector_deg: float  # the width of one sector of ``beliefs``
+    tick: NotRequired[int]
+    frame_seq: NotRequired[int | None]  # the camera frame the detections came from
+    pan_deg: NotRequired[float]
+    tilt_deg: NotRequired[float]
+
+
+class FiredDbm(TypedDict):
+    """The DBM that fired the running action pattern."""
+
+    pf: str  # the perception filter (releasing stimulus) it fires in
+    action_pattern: str
+    value: float  # Eq. 2
 
 
 class AsmFields(TypedDict):
     """``asm``: the two-layered action selection of the current tick."""
 
-    tick: int
     sbm: dict[str, float]  # SBM name -> value (Eq. 1)
     task: str | None  # the selected SBM
-    dbm: dict[str, float]  # DBMs under the task -> value (Eq. 2)
-    dbm_active: str | None  # the highest DBM
-    pattern: str | None  # the action pattern it fires
-    action: str | None  # the primitive motor action sent this tick
-    wheels_mm_s: list[float]  # [left, right] as commanded
+    dbm: FiredDbm | None  # None: no DBM fired (nothing learned yet, or exploring)
+    action_pattern: str | None  # the running action pattern
+    primitive: str | None  # the primitive motor action of this tick
+    exploring: NotRequired[bool]  # a pattern runs that no DBM chose
+    status: NotRequired[str]  # idle, running, reached, gave_up
+    pf: NotRequired[dict[str, float]]  # active perception filters -> value
+    tick: NotRequired[int]
 
 
 class LearnFields(TypedDict):
     """``learn``: progress of online learning (SPQL)."""
 
+    mode: str  # learn or run
     learner: str  # spql, q, dyna, hand
-    episode: int
-    steps: int  # steps in the current episode
-    total_steps: int
-    reward: float  # the last step's self-generated reward
-    episode_reward: float
-    total_reward: float
-    epsilon: float  # current exploration rate
-    tables: dict[str, int]  # table name -> entries (q, ltm_edges, dbm, ...)
-    last_outcome: NotRequired[str | None]  # simulator only: success, escape, timeout
+    episodes: int  # episodes ended so far
+    steps: dict[str, int]  # action pattern -> primitive steps taken
+    rewards: dict[str, float]  # action pattern -> reward collected (self-generated)
+    table_states: dict[str, int]  # action pattern -> states in its table
+    ltm_edges: dict[str, int]  # action pattern -> edges of its long-term memory graph
+    dbms: int  # DBMs in the plan
+    outcomes: NotRequired[dict[str, int]]  # simulator: success/escape/timeout -> count
+    patterns_fired: NotRequired[int]
+    plan_failures: NotRequired[dict[str, int]]
 
 
 class EventFields(TypedDict):
@@ -129,7 +146,7 @@ class EventFields(TypedDict):
     level: Literal["debug", "info", "warning", "error"]
     message: str  # one line for humans
     dropped: int  # events lost (queue overflow) just before this one
-    data: NotRequired[dict[str, Any]]  # optional details
+    data: NotRequired[dict[str, Any]]  # optional details (device, episode, ...)
 
 
 FIELDS: dict[str, type] = {
@@ -192,6 +209,8 @@ def _check_value(hint: Any, value: Any, path: str, problems: list[str]) -> None:
         ok = isinstance(value, int | float) and not isinstance(value, bool)
     elif hint is str:
         ok = isinstance(value, str)
+    elif hint is bytes:
+        ok = isinstance(value, bytes)
     elif origin is Literal:
         ok = value in get_args(hint)
     elif origin is list:
@@ -244,44 +263,54 @@ def example_fields(topic: str) -> dict[str, Any]:
     """Realistic fields of one ``topic`` message (docs, tests and the benchmark use them)."""
     if topic == "health":
         health: HealthFields = {
-            "tick": 1234, "tick_hz": 9.98, "tick_target_hz": 10.0, "overruns": 2,
-            "tick_ms_p50": 6.1, "tick_ms_p99": 14.8, "cpu_pct": 31.5, "rss_mb": 142.3,
-            "uptime_s": 123.4, "mode": "learn", "paused": False,
-            "faults": {"camera": "no frame for 1.2 s, reconnecting"},
-            "battery_v": 7.82, "battery_frac": 0.76, "charging": False}
+            "tick": 1234, "rate_hz": 9.98, "target_hz": 10.0, "overruns": 2,
+            "tick_ms_p50": 6.1, "tick_ms_p99": 14.8, "cpu_pct": 31.5, "rss_kb": 145612,
+            "faults": {"camera": "no frame for 1.2 s, reconnecting"}, "mode": "learn",
+            "paused": False, "battery_v": 7.82, "episode": 17, "uptime_s": 123.4,
+            "battery_frac": 0.76, "charging": False,
+            "telemetry": {"sent": 1201, "dropped": 0, "events_dropped": 0,
+                          "encode_errors": 0}}
         return dict(health)
     if topic == "perception":
-        bins = [0.01, 0.02, 0.03, 0.05, 0.09, 0.52, 0.12, 0.06, 0.04, 0.03, 0.03]
+        sectors = bytes(min(255, max(0, 255 - 9 * abs(i - 40))) for i in range(72))
         perception: PerceptionFields = {
-            "tick": 1234, "frame_seq": 1851, "pan_deg": 15.0, "tilt_deg": -20.0,
             "detections": [
-                {"label": "box", "bearing_deg": 12.4, "distance_m": 0.83, "area_px": 412,
-                 "confidence": 0.91},
-                {"label": "goal", "bearing_deg": -20.3, "distance_m": 1.42, "area_px": 880,
-                 "confidence": 0.84}],
+                {"label": "box", "bearing_deg": 12.412, "distance_m": 0.8312,
+                 "area_px": 412, "confidence": 0.91, "centroid_px": [143.5, 171.25],
+                 "bbox_px": [131, 160, 25, 23]},
+                {"label": "goal", "bearing_deg": -20.31, "distance_m": 1.4207,
+                 "area_px": 880, "confidence": 0.84, "centroid_px": [221.0, 98.5],
+                 "bbox_px": [200, 85, 42, 27]}],
             "objects": {
-                "box": {"known": True, "state": 5, "bearing_deg": 12.0, "peak": 0.52,
-                        "in_view": True},
-                "goal": {"known": True, "state": 3, "bearing_deg": -20.0, "peak": 0.61,
-                         "in_view": True},
-                "charger": {"known": False, "state": None, "bearing_deg": None,
-                            "peak": 0.12, "in_view": False}},
-            "states": {"gamma": 5, "delta": 3, "charger": None},
-            "beliefs": {"box": bins, "goal": bins[::-1], "charger": [1 / 11] * 11}}
+                "box": {"bearing_state": "front_left", "distance_band": "near",
+                        "bearing_deg": 12.0, "distance_m": 0.83, "certainty": 0.82,
+                        "visible": True},
+                "goal": {"bearing_state": "right", "distance_band": "far",
+                         "bearing_deg": -20.0, "distance_m": 1.42, "certainty": 0.61,
+                         "visible": True},
+                "charger": {"bearing_state": "unknown", "distance_band": "unknown",
+                            "bearing_deg": None, "distance_m": None, "certainty": 0.12,
+                            "visible": False}},
+            "paper": {"gamma": 6, "delta": 3},
+            "beliefs": {"box": sectors, "goal": sectors[::-1], "charger": bytes(72)},
+            "belief_sector_deg": 5.0}
         return dict(perception)
     if topic == "asm":
         asm: AsmFields = {
-            "tick": 1234, "sbm": {"push_box": 0.82, "recharge": 0.21, "wander": 0.05},
-            "task": "push_box", "dbm": {"find_box": 0.10, "approach_box": 0.64,
-                                        "push_to_goal": 0.33},
-            "dbm_active": "approach_box", "pattern": "approach_box", "action": "moveFFL",
-            "wheels_mm_s": [150.0, 200.0]}
+            "sbm": {"push_box": 0.82, "recharge": 0.21, "wander": 0.05},
+            "task": "push_box",
+            "dbm": {"pf": "box_ahead", "action_pattern": "approach_box", "value": 0.64},
+            "action_pattern": "approach_box", "primitive": "moveFFL", "exploring": False,
+            "status": "running", "pf": {"box_ahead": 1.0, "goal_seen": 0.6}}
         return dict(asm)
     if topic == "learn":
         learn: LearnFields = {
-            "learner": "spql", "episode": 17, "steps": 85, "total_steps": 10432,
-            "reward": 0.0, "episode_reward": 1.5, "total_reward": 42.0, "epsilon": 0.1,
-            "tables": {"q": 1386, "ltm_edges": 2210, "dbm": 6}, "last_outcome": "success"}
+            "mode": "learn", "learner": "spql", "episodes": 17,
+            "steps": {"approach_box": 5210, "push_to_goal": 3022},
+            "rewards": {"approach_box": 31.0, "push_to_goal": 11.0},
+            "table_states": {"approach_box": 96, "push_to_goal": 121},
+            "ltm_edges": {"approach_box": 410, "push_to_goal": 388}, "dbms": 6,
+            "outcomes": {"success": 9, "escape": 5, "timeout": 3}, "patterns_fired": 240}
         return dict(learn)
     if topic == "event":
         event: EventFields = {"kind": "fault", "level": "warning",

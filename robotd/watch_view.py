@@ -84,17 +84,21 @@ def summary(topic: str, message: dict[str, Any]) -> str:
     """A one-line digest of one message, for plain (non-TTY) output and replay."""
     if topic == "health":
         paused = " paused" if message.get("paused") is True else ""
-        return (f"{_num(_get(message, 'tick_hz', (int, float)), '.1f', ' Hz')} "
+        rss_kb = _get(message, "rss_kb", int)
+        return (f"{_num(_get(message, 'rate_hz', (int, float)), '.1f', ' Hz')} "
                 f"p50 {_num(_get(message, 'tick_ms_p50', (int, float)), '.1f', ' ms')} "
                 f"p99 {_num(_get(message, 'tick_ms_p99', (int, float)), '.1f', ' ms')} "
                 f"overruns {_num(_get(message, 'overruns', int), 'd')} "
                 f"cpu {_num(_get(message, 'cpu_pct', (int, float)), '.0f', '%')} "
-                f"rss {_num(_get(message, 'rss_mb', (int, float)), '.0f', ' MB')} "
+                f"rss {_num(None if rss_kb is None else rss_kb / 1024, '.0f', ' MB')} "
                 f"{message.get('mode', '?')}{paused} battery {_battery(message)} "
                 f"faults {_faults(message)}")
     if topic == "asm":
-        return (f"task {message.get('task') or '-'} dbm {message.get('dbm_active') or '-'} "
-                f"pattern {message.get('pattern') or '-'} action {message.get('action') or '-'}")
+        dbm = _get(message, "dbm", dict)
+        fired = f"{dbm.get('pf', '?')}->{dbm.get('action_pattern', '?')}" if dbm else "-"
+        return (f"task {message.get('task') or '-'} dbm {fired} "
+                f"pattern {message.get('action_pattern') or '-'} "
+                f"action {message.get('primitive') or '-'}")
     if topic == "perception":
         objects = _get(message, "objects", dict) or {}
         parts = []
@@ -102,20 +106,20 @@ def summary(topic: str, message: dict[str, Any]) -> str:
             if not isinstance(belief, dict):
                 continue
             bearing = _get(belief, "bearing_deg", (int, float))
-            seen = "*" if belief.get("in_view") is True else ""
-            parts.append(f"{label}{seen} " + (f"s{belief.get('state')} {bearing:+.0f}deg"
-                                               if belief.get("known") is True
-                                               and bearing is not None else "unknown"))
+            seen = "*" if belief.get("visible") is True else ""
+            where = "unknown" if bearing is None else (
+                f"{belief.get('bearing_state', '?')} {bearing:+.0f}deg")
+            parts.append(f"{label}{seen} {where}")
         detections = _get(message, "detections", list)
         count = "?" if detections is None else str(len(detections))
         return f"{count} detections; " + (", ".join(parts) or "no beliefs")
     if topic == "learn":
-        return (f"{message.get('learner', '?')} episode "
-                f"{_num(_get(message, 'episode', int), 'd')} "
-                f"step {_num(_get(message, 'steps', int), 'd')} "
-                f"reward {_num(_get(message, 'reward', (int, float)), '+.2f')} "
-                f"(episode {_num(_get(message, 'episode_reward', (int, float)), '+.2f')}) "
-                f"tables {_tables(message)}")
+        return (f"{message.get('learner', '?')} {message.get('mode', '?')} episodes "
+                f"{_num(_get(message, 'episodes', int), 'd')} "
+                f"steps {_total(message, 'steps', 'd')} "
+                f"reward {_total(message, 'rewards', '+.1f')} "
+                f"states {_total(message, 'table_states', 'd')} "
+                f"ltm {_total(message, 'ltm_edges', 'd')}")
     if topic == "event":
         dropped = _get(message, "dropped", int)
         lost = f" ({dropped} earlier events lost)" if dropped else ""
@@ -124,11 +128,14 @@ def summary(topic: str, message: dict[str, Any]) -> str:
     return " ".join(f"{k}={v!r}" for k, v in message.items() if k not in ("v", "t", "mono"))
 
 
-def _tables(message: dict[str, Any]) -> str:
-    tables = _get(message, "tables", dict)
-    if tables is None:
+def _total(message: dict[str, Any], key: str, spec: str) -> str:
+    """The sum over a per-pattern map (steps, rewards, table sizes), ``?`` if absent."""
+    values = _get(message, key, dict)
+    if values is None:
         return "?"
-    return " ".join(f"{k}={v}" for k, v in tables.items()) or "-"
+    numbers = [v for v in values.values() if isinstance(v, int | float)
+               and not isinstance(v, bool)]
+    return _num(sum(numbers), spec)
 
 
 def plain_line(topic: str, recv_t: float, message: dict[str, Any]) -> str:
@@ -184,10 +191,10 @@ class FleetView:
             rows.append((
                 robot,
                 f"{age_s:.1f}s" + (" STALE" if age_s > STALE_AFTER_S else ""),
-                _num(_get(health, "tick_hz", (int, float)), ".1f", " Hz"),
+                _num(_get(health, "rate_hz", (int, float)), ".1f", " Hz"),
                 str(asm.get("task") or "-"),
-                str(asm.get("pattern") or "-"),
-                str(asm.get("action") or "-"),
+                str(asm.get("action_pattern") or "-"),
+                str(asm.get("primitive") or "-"),
                 _battery(health) if health else "?",
                 mode,
                 str(state.lost),

@@ -1,0 +1,31 @@
+"""Fixtures of the telemetry, control and watch tests: loopback sockets that always close."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+import zmq
+from tlm_helpers import make_publisher
+
+from robotd.clock import SimClock
+from robotd.telemetry import TelemetryPublisher
+
+
+@pytest.fixture
+def zctx() -> Iterator[zmq.Context]:
+    context = zmq.Context()
+    yield context
+    context.destroy(linger=0)
+
+
+@pytest.fixture
+def clock() -> SimClock:
+    return SimClock(start_s=100.0)
+
+
+@pytest.fixture
+def publisher(clock: SimClock) -> Iterator[TelemetryPublisher]:
+    pub = make_publisher(clock)
+    yield pub
+    pub.close()
