@@ -28,7 +28,7 @@ import math
 import os
 import struct
 import zlib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,7 +38,7 @@ from robotd._version import __version__
 from robotd.errors import TableError
 from robotd.persist.errors import CorruptTableError, IncompatibleTableError
 from robotd.persist.migrations import MIGRATIONS, Document, Migrations
-from robotd.persist.plain import check_plain, describe, key_path
+from robotd.persist.plain import check_depth, describe, key_path
 from robotd.persist.schema import check_learner_state, check_plan
 from robotd.persist.signature import DIGEST_BYTES, signature_digest
 
@@ -232,11 +232,30 @@ def peek_generation(data: bytes) -> int | None:
     return generation
 
 
+def _refuse_ext(code: int, data: bytes) -> Any:
+    raise ValueError(f"extension type {code} is not plain data")
+
+
+def _string_keyed(pairs: Iterable[tuple[Any, Any]]) -> dict[str, Any]:
+    result: dict[str, Any] = {}
+    for key, value in pairs:
+        if type(key) is not str:
+            raise ValueError(f"map key {describe(key)} is not a string")
+        result[key] = value
+    return result
+
+
 def _unpack(data: bytes, what: str, source: str) -> Any:
+    """Plain data only, by construction: no extension types, string map keys.
+
+    The hooks make a walk over the result unnecessary (it would cost more than the
+    unpacking); a timestamp (ext -1) is read as its float Unix time.
+    """
     try:
         # The limits default to the buffer's size (msgpack >= 1.0), so a length inside the
         # data can never make msgpack allocate more than the file holds.
-        return msgpack.unpackb(data, raw=False, strict_map_key=True, use_list=True)
+        return msgpack.unpackb(data, raw=False, use_list=True, timestamp=1,
+                               ext_hook=_refuse_ext, object_pairs_hook=_string_keyed)
     except Exception as exc:  # msgpack raises many types (ExtraData, StackError, ValueError..)
         raise CorruptTableError(f"{source}: {what} is not valid msgpack "
                                 f"({type(exc).__name__}: {exc})") from None
@@ -247,7 +266,6 @@ def _check_contents(meta: Any, body: Any, source: str) -> None:
         if not isinstance(value, dict):
             raise CorruptTableError(f"{source}: the {what} must be a map, "
                                     f"not {type(value).__name__}")
-        check_plain(value, f"{source}: {what}")
     for key, kind in (("robot", str), ("signature", dict), ("learners", dict),
                       ("history", list)):
         if not isinstance(meta.get(key), kind):
@@ -261,8 +279,21 @@ def _check_contents(meta: Any, body: Any, source: str) -> None:
     if not isinstance(tables, dict):
         raise CorruptTableError(f"{source}: body.tables is missing or not a map")
     for name, state in tables.items():
-        check_learner_state(state, key_path(f"{source}: tables", name))
+        where = key_path(f"{source}: tables", name)
+        check_learner_state(state, where)
+        _check_depths({k: v for k, v in state.items() if k not in ("q", "ltm")}, where)
     check_plan(plan, f"{source}: plan")
+    _check_depths(plan, f"{source}: plan")
+    _check_depths(meta, f"{source}: meta")
+    _check_depths({k: v for k, v in body.items() if k not in ("tables", "plan")},
+                  f"{source}: body")
+
+
+def _check_depths(value: Any, where: str) -> None:
+    try:
+        check_depth(value, where)
+    except ValueError as exc:
+        raise CorruptTableError(str(exc)) from None
 
 
 def decode(data: bytes, source: str, migrations: Migrations = MIGRATIONS) -> TableFile:

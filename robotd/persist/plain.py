@@ -11,38 +11,26 @@ from __future__ import annotations
 from collections.abc import Hashable
 from typing import Any
 
-from robotd.persist.errors import CorruptTableError
-
-# A malicious or damaged file could nest lists deeper than any table ever does; the walk is
-# iterative, so this only bounds the work, not the Python stack.
+# States are small (the learners refuse deeper than 32 levels); a damaged file's need not be.
+MAX_STATE_DEPTH = 32
+# Any value: deeper nesting would make Python's own recursive == and repr fail on it.
 MAX_DEPTH = 64
 
-_SCALARS = (type(None), bool, int, float, str, bytes)
 
+def check_depth(value: Any, where: str, limit: int = MAX_DEPTH) -> None:
+    """Raise ``ValueError`` naming ``where`` if containers nest deeper than ``limit``.
 
-def check_plain(value: Any, where: str) -> None:
-    """Raise :class:`CorruptTableError` unless ``value`` is plain data (see the module doc).
-
-    ``where`` names the value in the message, e.g. ``"t.rbt: body"``; the first offending
-    item is reported with its path (``body.tables.box.q[3]``).
+    Iterative, and it visits containers only, so it is cheap for the small parts of a file
+    it is used on (the large Q and LTM lists are bounded by their own checks).
     """
-    stack: list[tuple[Any, str, int]] = [(value, "", 0)]
+    stack: list[tuple[Any, int]] = [(value, 0)]
     while stack:
-        item, path, depth = stack.pop()
-        if isinstance(item, _SCALARS):
-            continue
-        if depth >= MAX_DEPTH:
-            raise CorruptTableError(f"{where}{path}: nested deeper than {MAX_DEPTH} levels")
-        if isinstance(item, list):
-            stack.extend((v, f"{path}[{i}]", depth + 1) for i, v in enumerate(item))
-        elif isinstance(item, dict):
-            for key, v in item.items():
-                if not isinstance(key, str):
-                    raise CorruptTableError(f"{where}{path}: map key {key!r} is not a string")
-                stack.append((v, key_path(path, key), depth + 1))
-        else:
-            raise CorruptTableError(
-                f"{where}{path}: unexpected value of type {type(item).__name__}")
+        item, depth = stack.pop()
+        if depth > limit:
+            raise ValueError(f"{where}: nested deeper than {limit} levels")
+        children = item.values() if type(item) is dict else item
+        stack.extend((child, depth + 1) for child in children
+                     if type(child) is list or type(child) is dict)
 
 
 def key_path(prefix: str, key: object) -> str:
@@ -52,10 +40,20 @@ def key_path(prefix: str, key: object) -> str:
     return f"{prefix}[{key!r}]"
 
 
-def freeze(value: Any) -> Hashable:
-    """A hashable form of a plain state or key: lists become tuples, recursively."""
+def freeze(value: Any, _depth: int = 0) -> Hashable:
+    """A hashable form of a plain state or key: lists become tuples, recursively.
+
+    Raises ``TypeError`` for a map, or for nesting deeper than :data:`MAX_STATE_DEPTH`.
+    """
     if isinstance(value, list | tuple):
-        return tuple(freeze(v) for v in value)
+        flat = tuple(value)
+        try:
+            hash(flat)  # the common case, a list of ints and strs: no recursion needed
+        except TypeError:
+            if _depth >= MAX_STATE_DEPTH:
+                raise TypeError(f"a state nested deeper than {MAX_STATE_DEPTH} levels") from None
+            return tuple(freeze(v, _depth + 1) for v in value)
+        return flat
     if isinstance(value, dict):
         raise TypeError("a map cannot be a state")
     if not isinstance(value, Hashable):  # pragma: no cover - plain data is hashable
@@ -72,5 +70,8 @@ def thaw(value: Hashable) -> Any:
 
 def describe(value: Any, limit: int = 60) -> str:
     """``repr`` of a plain value, shortened to ``limit`` characters for one-line messages."""
-    text = repr(thaw(value) if isinstance(value, tuple) else value)
+    try:
+        text = repr(thaw(value) if isinstance(value, tuple) else value)
+    except RecursionError:
+        return "<a deeply nested value>"
     return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Hashable, Iterator, Mapping
-from typing import Any
+from typing import Any, cast
 
 from robotd.persist.errors import CorruptTableError
 from robotd.persist.plain import describe, freeze, key_path
@@ -41,6 +41,21 @@ def _state(value: Any, where: str) -> Hashable:
         return freeze(value)
     except TypeError as exc:
         raise CorruptTableError(f"{where}: {exc}") from None
+
+
+def _fast_state(value: Any) -> Hashable | None:
+    """The frozen state for the common shapes (an int, a str, a flat list), else ``None``."""
+    kind = type(value)
+    if kind is list:
+        flat = tuple(value)
+        try:
+            hash(flat)
+        except TypeError:
+            return None
+        return flat
+    if kind is int or kind is str:
+        return cast(Hashable, value)
+    return None
 
 
 def check_learner_state(state: Any, where: str) -> None:
@@ -66,6 +81,21 @@ def check_learner_state(state: Any, where: str) -> None:
             pass
 
 
+_NUMBER_TYPES = frozenset({int, float})
+_INT_TYPES = frozenset({int})
+
+
+def _numbers(values: Any) -> bool:
+    # A set of the element types is much faster than all(isinstance(...)) per element, and
+    # type() (not isinstance) keeps bools out, as msgpack gives exact types.
+    return type(values) is list and {type(v) for v in values} <= _NUMBER_TYPES
+
+
+def _counts(values: Any) -> bool:
+    return (type(values) is list and {type(v) for v in values} <= _INT_TYPES
+            and (not values or min(values) >= 0))
+
+
 def iter_q(state: Mapping[str, Any], where: str) -> Iterator[QEntry]:
     """The Q entries ``(frozen state, q values, visits)``, checked as they are read."""
     entries = state.get("q", [])
@@ -74,23 +104,27 @@ def iter_q(state: Mapping[str, Any], where: str) -> Iterator[QEntry]:
         raise CorruptTableError(f"{where}.q: must be a list")
     seen: set[Hashable] = set()
     for i, entry in enumerate(entries):
-        at = f"{where}.q[{i}]"
-        if not (isinstance(entry, list) and len(entry) == 3):
-            raise CorruptTableError(f"{at}: expected [state, q values, visits], "
+        if not (type(entry) is list and len(entry) == 3):
+            raise CorruptTableError(f"{where}.q[{i}]: expected [state, q values, visits], "
                                     f"got {describe(entry)}")
         raw_state, q_values, visits = entry
-        key = _state(raw_state, at)
+        key = _fast_state(raw_state)
+        if key is None:
+            key = _state(raw_state, f"{where}.q[{i}]")
+        problem = None
         if key in seen:
-            raise CorruptTableError(f"{at}: state {describe(raw_state)} appears twice")
+            problem = f"state {describe(raw_state)} appears twice"
+        elif not _numbers(q_values):
+            problem = "q values must be a list of numbers"
+        elif not _counts(visits):
+            problem = "visits must be a list of non-negative integers"
+        elif len(visits) != len(q_values) or (n_actions is not None
+                                              and len(q_values) != n_actions):
+            problem = (f"{len(q_values)} q values and {len(visits)} visits for "
+                       f"{n_actions} actions")
+        if problem is not None:
+            raise CorruptTableError(f"{where}.q[{i}]: {problem}")
         seen.add(key)
-        if not (isinstance(q_values, list) and all(_number(v) for v in q_values)):
-            raise CorruptTableError(f"{at}: q values must be a list of numbers")
-        if not (isinstance(visits, list) and all(_count(v) for v in visits)):
-            raise CorruptTableError(f"{at}: visits must be a list of non-negative integers")
-        if len(visits) != len(q_values) or (n_actions is not None
-                                            and len(q_values) != n_actions):
-            raise CorruptTableError(f"{at}: {len(q_values)} q values and {len(visits)} "
-                                    f"visits for {n_actions} actions")
         yield key, q_values, visits
 
 
@@ -100,25 +134,32 @@ def iter_ltm(state: Mapping[str, Any], where: str) -> Iterator[LtmEdge]:
     n_actions = state.get("n_actions")
     if not isinstance(edges, list):
         raise CorruptTableError(f"{where}.ltm: must be a list")
+    max_action = n_actions if isinstance(n_actions, int) else None
     seen: set[tuple[Hashable, int, Hashable]] = set()
+    isfinite = math.isfinite
     for i, edge in enumerate(edges):
-        at = f"{where}.ltm[{i}]"
-        if not (isinstance(edge, list) and len(edge) == 5):
-            raise CorruptTableError(f"{at}: expected [s, a, s', reliability, count], "
-                                    f"got {describe(edge)}")
+        if not (type(edge) is list and len(edge) == 5):
+            raise CorruptTableError(f"{where}.ltm[{i}]: expected [s, a, s', reliability, "
+                                    f"count], got {describe(edge)}")
         raw_s, action, raw_next, reliability, count = edge
-        if not _count(action) or (n_actions is not None and action >= n_actions):
-            raise CorruptTableError(f"{at}: action {describe(action)} out of range")
-        if not (_number(reliability) and math.isfinite(reliability)):
-            raise CorruptTableError(f"{at}: reliability {describe(reliability)} is not a "
-                                    "finite number")
-        if not _count(count):
-            raise CorruptTableError(f"{at}: count {describe(count)} is not a non-negative "
-                                    "integer")
-        key = (_state(raw_s, at), action, _state(raw_next, at))
+        problem = None
+        if type(action) is not int or action < 0 or (max_action is not None
+                                                     and action >= max_action):
+            problem = f"action {describe(action)} out of range"
+        elif type(reliability) not in _NUMBER_TYPES or not isfinite(reliability):
+            problem = f"reliability {describe(reliability)} is not a finite number"
+        elif type(count) is not int or count < 0:
+            problem = f"count {describe(count)} is not a non-negative integer"
+        if problem is not None:
+            raise CorruptTableError(f"{where}.ltm[{i}]: {problem}")
+        frozen_s, frozen_next = _fast_state(raw_s), _fast_state(raw_next)
+        if frozen_s is None or frozen_next is None:  # nested states, or no state at all
+            frozen_s = _state(raw_s, f"{where}.ltm[{i}]")
+            frozen_next = _state(raw_next, f"{where}.ltm[{i}]")
+        key = (frozen_s, action, frozen_next)
         if key in seen:
-            raise CorruptTableError(f"{at}: edge {describe([raw_s, action, raw_next])} "
-                                    "appears twice")
+            raise CorruptTableError(f"{where}.ltm[{i}]: edge "
+                                    f"{describe([raw_s, action, raw_next])} appears twice")
         seen.add(key)
         yield key[0], action, key[2], float(reliability), count
 

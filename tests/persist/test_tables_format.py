@@ -6,6 +6,7 @@ import random
 import struct
 import zlib
 from pathlib import Path
+from typing import Any
 
 import msgpack
 import pytest
@@ -200,7 +201,7 @@ GOOD_META = {"robot": "r", "signature": SIGNATURE, "learners": {}, "history": []
     (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": 1, "action_pattern": 2, "count": -1}]}},
      "count"),
     (GOOD_META, {"tables": {}, "plan": {}, "x": msgpack.ExtType(5, b"ab")},
-     "unexpected value of type ExtType"),
+     "body is not valid msgpack .*extension type 5"),
 ])
 def test_intact_frames_with_malformed_contents(meta: object, body: object,
                                                message: str) -> None:
@@ -219,12 +220,25 @@ def test_non_string_map_keys_are_refused() -> None:
         decode(data, "t.rbt")
 
 
-def test_deep_nesting_is_refused_without_recursion_errors() -> None:
+@pytest.mark.parametrize("where", ["body", "meta", "learner", "state", "plan"])
+def test_deep_nesting_is_refused_without_recursion_errors(where: str) -> None:
     deep: object = []
-    for _ in range(500):
+    for _ in range(400):
         deep = [deep]
-    with pytest.raises(CorruptTableError):
-        decode(_frame(GOOD_META, {"tables": {}, "plan": {}, "x": deep}), "t.rbt")
+    meta: dict[str, Any] = dict(GOOD_META)
+    body: dict[str, Any] = {"tables": {}, "plan": {}}
+    if where == "body":
+        body["x"] = deep
+    elif where == "meta":
+        meta["signature"] = {"x": deep}
+    elif where == "learner":
+        body["tables"] = {"a": {"goals": deep}}
+    elif where == "state":
+        body["tables"] = {"a": {"q": [[deep, [0.5], [1]]]}}
+    else:
+        body["plan"] = {"s": [{"pf": 1, "action_pattern": 2, "extra": deep}]}
+    with pytest.raises(CorruptTableError, match="nested deeper than"):
+        decode(_frame(meta, body), "t.rbt")
 
 
 def test_read_file_names_the_path(tmp_path: Path) -> None:
