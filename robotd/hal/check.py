@@ -268,8 +268,9 @@ def run_check(hal_url: str, camera_url: str | None, settings: HalSettings, *,
 
 def cmd_check(args: argparse.Namespace) -> int:
     """``robotd hal check [--config F] [--hal URL] [--camera URL] [--json]``."""
-    from robotd.config import load_config  # noqa: PLC0415  (the CLI stays light)
-    from robotd.daemon import hal_settings  # noqa: PLC0415
+    # The daemon module (and what it pulls in) only when the command runs.
+    from robotd.config import load_config
+    from robotd.daemon import hal_settings
 
     config = load_config(args.config)
     hal_url = args.hal or config.hal.url
