@@ -147,7 +147,7 @@ class LTM:
         self._tried[key] = self._step
         self._step += 1
         if self._n_edges > self.max_edges:
-            self._evict(self._n_edges - int(self.max_edges * (1 - _EVICT_FRACTION)))
+            self._evict(self._n_edges - max(1, int(self.max_edges * (1 - _EVICT_FRACTION))))
 
     def _remove(self, key: Key, next_state: State) -> None:
         self._save(key)
