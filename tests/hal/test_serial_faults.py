@@ -8,6 +8,7 @@ backoff, and it recovers with fresh data.
 from __future__ import annotations
 
 import os
+import time
 
 from robotd.hal.serial_board import SerialDrive
 
@@ -129,3 +130,37 @@ def test_the_board_restarting_rebases_odometry(linked, wait_for) -> None:
     assert wait_for(lambda: drive.link.stats.board_resets == 1)
     # No jump backwards: the host's cumulative odometry goes on from where it was.
     assert drive.odometry().left_mm >= before
+
+
+def test_tick_side_calls_never_block_through_a_fault_cycle(linked, wait_for) -> None:
+    hal, board, _ = linked
+    drive = _drive_forward(hal, board, wait_for)
+    worst_s = 0.0
+
+    def tick() -> None:
+        nonlocal worst_s
+        started = time.perf_counter()
+        drive.set_wheel_speeds(100.0, 100.0)
+        drive.odometry()
+        hal.pantilt.set_angles(10.0, 0.0)
+        hal.pantilt.angles()
+        hal.power.status()
+        hal.faults()
+        worst_s = max(worst_s, time.perf_counter() - started)
+
+    def run_ticks(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            tick()
+            time.sleep(0.01)
+
+    run_ticks(0.2)
+    board.mute = True
+    run_ticks(0.5)
+    board.mute = False
+    board.vanish()
+    run_ticks(0.4)
+    board.come_back()
+    assert wait_for(lambda: (tick(), drive.fault is None)[1])
+    # A call that waited for the device would take at least a read timeout or a reconnect.
+    assert worst_s < 0.02, f"a tick-side call took {worst_s * 1000:.1f} ms"
