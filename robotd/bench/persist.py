@@ -18,13 +18,13 @@ top of a durable write, and what a crash-safe save costs against a naive one.  T
 hand-off, not the write), and ``tick_stretch`` how much a 1 ms piece of tick work is slowed
 while the writer thread encodes and writes (the GIL), against the same work with no save.
 
-``format_table(result)`` renders it.  ``directory`` should be on the robot's state file system
-(fsync on tmpfs costs nothing; on a CF card it dominates).
+``format_table(result)`` renders it; ``python -m robotd.bench.persist`` prints it.
+``directory`` should be on the robot's state file system (fsync on tmpfs costs nothing; on a
+CF card it dominates).
 """
 
 from __future__ import annotations
 
-import os
 import random
 import statistics
 import tempfile
@@ -169,8 +169,13 @@ def _handoff(store: TableStore, tables: TableSet, repeats: int) -> dict[str, flo
 
 def run(quick: bool, directory: str | None = None) -> dict[str, Any]:
     """Measure (see the module doc); ``quick``: fewer repeats, a shorter tick test."""
-    repeats = 5 if quick else 21
-    tables = realistic_tables()
+    return measure(realistic_tables(), repeats=5 if quick else 21,
+                   ticks=60 if quick else 300, directory=directory)
+
+
+def measure(tables: TableSet, *, repeats: int, ticks: int,
+            directory: str | None = None) -> dict[str, Any]:
+    """The figures of :func:`run` for any tables (the test suite uses small ones)."""
     with tempfile.TemporaryDirectory(prefix="robotd-bench-", dir=directory) as folder:
         root = Path(folder)
         store = TableStore(root / "state")
@@ -186,20 +191,21 @@ def run(quick: bool, directory: str | None = None) -> dict[str, Any]:
         }, repeats)
         medians = {name: _median_ms(samples) for name, samples in times.items()}
         handoff = _handoff(store, tables, repeats)
-        stretch = _tick_stretch(store, tables, 60 if quick else 300)
-        fs = os.statvfs(root)
+        stretch = _tick_stretch(store, tables, ticks)
+    q_rows = sum(len(state.get("q", [])) for state in tables.tables.values())
+    edges = sum(len(state.get("ltm", [])) for state in tables.tables.values())
+    actions = max((state.get("n_actions", 0) for state in tables.tables.values()), default=0)
     return {
         "repeats": repeats,
-        "tables": {"learners": N_PATTERNS + 1, "q_rows": Q_ROWS, "actions": N_ACTIONS,
-                   "ltm_edges": LTM_EDGES},
+        "tables": {"learners": len(tables.tables), "q_rows": q_rows, "actions": actions,
+                   "ltm_edges": edges},
         "bytes": len(data),
-        "bytes_per_ltm_edge_and_q_row": len(data) / (LTM_EDGES + Q_ROWS),
+        "bytes_per_ltm_edge_and_q_row": len(data) / max(1, edges + q_rows),
         "ms": medians,
         "ratio_save_to_raw_durable": medians["save"] / medians["raw_durable"],
         "ratio_save_to_raw_plain": medians["save"] / medians["raw_plain"],
         "tick": {"handoff": handoff, "stretch": stretch},
         "directory": directory or tempfile.gettempdir(),
-        "fs_block_bytes": fs.f_bsize,
     }
 
 
@@ -227,3 +233,23 @@ def format_table(result: dict[str, Any]) -> str:
         f"{stretch['saves']:.0f} saves)",
     ]
     return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m robotd.bench.persist [--quick] [--dir D] [--json]``."""
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(prog="python -m robotd.bench.persist",
+                                     description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.add_argument("--quick", action="store_true", help="fewer repeats")
+    parser.add_argument("--dir", metavar="D", help="measure on this file system")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    result = run(args.quick, args.dir)
+    print(json.dumps(result, indent=2) if args.json else format_table(result))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
