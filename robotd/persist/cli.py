@@ -110,6 +110,8 @@ def cmd_import(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     result = import_tables(args.file, args.state_dir, cast(ImportMode, args.mode),
                            config.robot.robot_id)
+    for _, detail in result.events:
+        print(f"robotd: warning: {detail['message']}", file=sys.stderr)
     kept = ("" if result.replaced_generation is None else
             f"; generation {result.replaced_generation} kept as {result.saved.path}.prev")
     done = "merged" if result.merge is not None else "imported"

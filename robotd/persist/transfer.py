@@ -14,7 +14,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from robotd.errors import TableError
 from robotd.persist.format import TableFile, TableSet, read_file
@@ -80,6 +80,7 @@ class ImportResult:
     mode: ImportMode
     replaced_generation: int | None  # the generation kept as the backup, if there was one
     merge: MergeReport | None
+    events: list[tuple[str, dict[str, Any]]]  # what loading the state dir found (damage)
 
 
 def import_tables(path: str | os.PathLike[str], state_dir: str | os.PathLike[str],
@@ -94,7 +95,8 @@ def import_tables(path: str | os.PathLike[str], state_dir: str | os.PathLike[str
     with TableStore(state_dir) as store:
         store.lock()
         store.check_writable()
-        current = store.load().file
+        found = store.load()
+        current = found.file
         if current is not None:
             check_signature(current.tables.signature, incoming.tables.signature,
                             os.fspath(path))
@@ -117,4 +119,4 @@ def import_tables(path: str | os.PathLike[str], state_dir: str | os.PathLike[str
         saved = store.save(result)
     return ImportResult(saved=saved, mode=mode, merge=report,
                         replaced_generation=None if current is None
-                        else current.header.generation)
+                        else current.header.generation, events=found.events)

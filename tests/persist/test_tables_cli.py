@@ -109,6 +109,26 @@ def test_import_replace_into_an_empty_robot_then_merge(
     assert code == 2 and "already merged" in err and err.count("\n") == 1
 
 
+def test_export_to_standard_output(robot_a: Path,
+                                   capsysbinary: pytest.CaptureFixture[bytes]) -> None:
+    assert main(["tables", "export", "--state-dir", str(robot_a), "-o", "-"]) == 0
+    out, err = capsysbinary.readouterr()
+    assert out == (robot_a / "tables.rbt").read_bytes() and err == b""
+
+
+def test_import_into_a_damaged_robot_warns_and_keeps_the_damaged_file(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    export = tmp_path / "a.rbt"
+    main(["tables", "export", "--state-dir", str(robot_a), "-o", str(export)])
+    (robot_a / "tables.rbt").write_bytes(b"junk")
+    capsys.readouterr()
+    code, _, err = _run(capsys, "tables", "import", str(export), "--state-dir", str(robot_a),
+                        "--mode", "replace", "--config", _config(tmp_path))
+    assert code == 0
+    assert "robotd: warning: " in err and "moved aside to tables.rbt.corrupt-" in err
+    assert any(name.startswith("tables.rbt.corrupt-") for name in os.listdir(robot_a))
+
+
 def test_import_refuses_another_signature_saying_what_differs(
         robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     alien = tmp_path / "alien.rbt"
