@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 
-import pytest
-
 from sim_hal.physics import PhysicsParams
 from sim_hal.world import World, WorldParams
 
@@ -35,9 +33,3 @@ def run(world: World, seconds: float, left_mm_s: float, right_mm_s: float,
 def angle_diff_deg(a_rad: float, b_rad: float) -> float:
     """The signed difference a - b, degrees in (-180, 180]."""
     return (math.degrees(a_rad - b_rad) + 180.0) % 360.0 - 180.0
-
-
-@pytest.fixture
-def quiet_world() -> World:
-    """Start 1 with slip and lighting off."""
-    return make_world()

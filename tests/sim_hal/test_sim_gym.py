@@ -1,0 +1,114 @@
+"""The Gymnasium env robotd/PBIG-v0."""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sim_hal.gym as pbig
+from robotd.errors import HalError
+
+
+@pytest.mark.parametrize("obs", pbig.OBS_MODES)
+def test_the_env_passes_gymnasiums_checker(obs: str) -> None:
+    env = gymnasium.make(pbig.ENV_ID, obs=obs, width_px=64, height_px=48,
+                         render_mode="rgb_array")
+    check_env(env.unwrapped)
+    env.close()
+    env.close()
+
+
+def test_registration_spaces_and_time_limit() -> None:
+    pbig.register()  # again: nothing happens
+    spec = gymnasium.spec(pbig.ENV_ID)
+    assert spec.max_episode_steps == pbig.MAX_EPISODE_STEPS
+    env = gymnasium.make(pbig.ENV_ID, obs="state", max_episode_steps=3)
+    assert env.action_space == gymnasium.spaces.Discrete(8)
+    assert env.unwrapped.action_names[:2] == ("moveF", "moveFFL")  # type: ignore[attr-defined]
+    assert env.observation_space.shape == (len(pbig.STATE_NAMES),)
+    env.reset(seed=0)
+    results = [env.step(6) for _ in range(3)]  # turnL on the spot: never ends by itself
+    assert [r[3] for r in results] == [False, False, True]
+    assert not any(r[2] for r in results)
+    env.close()
+
+
+def test_pushing_the_box_into_the_goal_earns_plus_one() -> None:
+    env = gymnasium.make(pbig.ENV_ID, obs="state", slip=0.0)
+    env.reset(seed=1, options={"start": 1, "robot_pose": (1.0, 1.2, 90.0),
+                               "box_pose": (1.0, 1.45, 0.0)})
+    total, steps, terminated = 0.0, 0, False
+    while not terminated and steps < 20:
+        _, reward, terminated, truncated, info = env.step(0)  # moveF
+        total += float(reward)
+        steps += 1
+    assert terminated and not truncated
+    assert total == 1.0
+    assert info["outcome"] == "success"
+    env.close()
+
+
+def test_escaping_costs_the_penalty() -> None:
+    env = gymnasium.make(pbig.ENV_ID, obs="state", escape_penalty=2.5)
+    env.reset(seed=1, options={"robot_pose": (1.0, 0.2, -90.0)})
+    for _ in range(20):
+        _, reward, terminated, _, info = env.step(0)
+        if terminated:
+            break
+    assert terminated
+    assert reward == -2.5
+    assert info["outcome"] == "escape"
+    env.close()
+
+
+def test_the_state_vector_describes_the_scene() -> None:
+    env = gymnasium.make(pbig.ENV_ID, obs="state")
+    obs, _ = env.reset(seed=0, options={"robot_pose": (1.0, 0.5, 90.0),
+                                        "box_pose": (1.5, 1.0, 0.0)})
+    state = dict(zip(pbig.STATE_NAMES, obs.tolist(), strict=True))
+    assert state["box_distance_m"] == pytest.approx(np.hypot(0.5, 0.5), abs=1e-5)
+    assert state["box_bearing_sin"] == pytest.approx(-np.sqrt(0.5), abs=1e-5)  # to the right
+    assert state["goal_bearing_cos"] == pytest.approx(1.0, abs=1e-5)  # straight ahead
+    assert state["charge_fraction"] == 1.0
+    env.close()
+
+
+def test_images_are_rgb_or_bgr_and_the_same_for_a_seed() -> None:
+    rgb_env = gymnasium.make(pbig.ENV_ID, width_px=64, height_px=48)
+    bgr_env = gymnasium.make(pbig.ENV_ID, width_px=64, height_px=48, bgr=True)
+    rgb, _ = rgb_env.reset(seed=4)
+    bgr, _ = bgr_env.reset(seed=4)
+    assert rgb.shape == (48, 64, 3) and rgb.dtype == np.uint8
+    assert np.array_equal(rgb, bgr[:, :, ::-1])
+    again, _ = rgb_env.reset(seed=4)
+    assert np.array_equal(again, rgb)
+    other, _ = rgb_env.reset(seed=5)
+    assert not np.array_equal(other, rgb)
+    rgb_env.close()
+    bgr_env.close()
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"obs": "pixels"}, "obs='pixels'"),
+    ({"render_mode": "human"}, "render_mode"),
+    ({"action_duration_s": 0.0}, "action_duration_s"),
+    ({"width_px": 0}, "image size"),
+    ({"noise": -1.0}, "noise_sigma"),
+    ({"start": 7}, "start"),
+])
+def test_bad_arguments_are_value_errors(kwargs: dict[str, object], message: str) -> None:
+    with pytest.raises(ValueError, match=message) as info:
+        pbig.PBIGEnv(**kwargs)  # type: ignore[arg-type]
+    assert isinstance(info.value, HalError)
+
+
+def test_bad_actions_and_steps_before_reset_are_refused() -> None:
+    env = pbig.PBIGEnv(obs="state")
+    with pytest.raises(gymnasium.error.ResetNeeded):
+        env.step(0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action 8"):
+        env.step(8)
+    env.close()
