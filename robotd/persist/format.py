@@ -343,11 +343,3 @@ def read_file(path: str | os.PathLike[str], migrations: Migrations = MIGRATIONS)
     """Read and decode the tables file at ``path``."""
     return decode(read_bytes(path), os.fspath(path), migrations)
 
-
-def summary_of_signature(signature: Mapping[str, Any]) -> str:
-    """One line naming a signature's top-level keys and their sizes, for messages."""
-    parts = []
-    for key, value in signature.items():
-        size = len(value) if isinstance(value, list | dict) else None
-        parts.append(f"{key}={size} items" if size is not None else f"{key}={describe(value)}")
-    return ", ".join(parts)
