@@ -37,7 +37,7 @@ from robotd.persist.migrations import FORMAT_VERSION, MIGRATIONS, Migrations
 from robotd.persist.signature import check_signature, signature_differences, signature_digest
 from robotd.persist.store import EventFn, LoadResult, SaveResult, TableStore
 from robotd.persist.summary import file_summary
-from robotd.persist.transfer import export_tables, import_tables
+from robotd.persist.transfer import export_tables, import_tables, write_tables_file
 
 __all__ = [
     "FORMAT_VERSION",
@@ -70,4 +70,5 @@ __all__ = [
     "read_header",
     "signature_differences",
     "signature_digest",
+    "write_tables_file",
 ]

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from robotd.errors import TableError
-from robotd.persist.format import TableFile, TableSet, read_file
+from robotd.persist.format import TableFile, TableSet, encode, read_file
 from robotd.persist.fsutil import publish
 from robotd.persist.merge import MergeReport, merge_tables
 from robotd.persist.signature import check_signature
@@ -70,6 +70,23 @@ def _refuse_second_merge(current: TableFile, incoming: TableFile,
                              f"robot {incoming.tables.robot_id!r} is already merged into "
                              f"{current.source}; merging it again would count its "
                              "experience twice")
+
+
+def write_tables_file(path: str | os.PathLike[str], tables: TableSet, *,
+                      generation: int = 1) -> int:
+    """Write ``tables`` as a standalone tables file (atomically); returns its size in bytes.
+
+    For tools that produce tables outside a state directory (``experiment pbig
+    --save-tables``); ``tables import`` takes such a file into a robot.
+    """
+    now_s = time.time()
+    data = encode(tables, generation=generation, created_s=now_s, saved_s=now_s)
+    target = Path(path)
+    try:
+        publish(data, target, mode=0o644)
+    except OSError as exc:
+        raise TableError(f"{target}: cannot write: {exc.strerror or exc}") from None
+    return len(data)
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from robotd.cli import main
-from robotd.persist import TableSet, TableStore, encode, read_file
+from robotd.persist import TableSet, TableStore, encode, read_file, write_tables_file
 
 from .tables_helpers import SIGNATURE, loaded, make_tables, plain, rewrite_header
 
@@ -107,6 +107,17 @@ def test_import_replace_into_an_empty_robot_then_merge(
     code, _, err = _run(capsys, "tables", "import", str(other), "--state-dir", str(robot_b),
                         "--mode", "merge", "--config", config)
     assert code == 2 and "already merged" in err and err.count("\n") == 1
+
+
+def test_a_standalone_file_imports_into_a_robot(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    size = write_tables_file(tmp_path / "learned.rbt", make_tables(5, robot_id="sim"))
+    assert size == os.path.getsize(tmp_path / "learned.rbt")
+    code, _, _ = _run(capsys, "tables", "import", str(tmp_path / "learned.rbt"), "--state-dir",
+                      str(tmp_path / "robot"), "--config", _config(tmp_path))
+    assert code == 0
+    assert loaded(TableStore(tmp_path / "robot").load()).tables.tables == plain(
+        make_tables(5).tables)
 
 
 def test_export_to_standard_output(robot_a: Path,
