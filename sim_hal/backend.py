@@ -117,7 +117,7 @@ class SimCamera(Camera):
 
     def _open(self) -> None:
         # OpenCV is imported only once a camera opens (hal check of the drive alone needs none).
-        from sim_hal.render import Renderer, RenderParams  # noqa: PLC0415
+        from sim_hal.render import Renderer, RenderParams
 
         self._renderer = Renderer(PinholeCamera(self.width_px, self.height_px, self.hfov_deg),
                                   RenderParams(noise_sigma=self._noise_sigma))
