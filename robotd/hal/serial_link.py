@@ -1,11 +1,11 @@
 """The motor board link: one I/O thread owns the serial port, the devices read its state.
 
-The thread reads with a short timeout, parses frames, re-sends the wheel speeds every
-``keepalive_s`` (the board stops the motors when it hears nothing for its watchdog time),
-retries commands that were not acknowledged, and when the device vanishes, stops answering or
-the line turns to garbage, it reports a fault, stops the wheels, closes the port and reopens
-it with exponential backoff.  The tick never waits for any of this: :meth:`SerialLink.snapshot`
-hands it the latest state under a lock.
+The thread waits for bytes (select on the tty and a wake pipe the tick writes to), parses
+frames, re-sends the wheel speeds every ``keepalive_s`` (the board stops the motors when it
+hears nothing for its watchdog time), retries commands that were not acknowledged, and when
+the device vanishes, stops answering or the line turns to garbage, it reports a fault, stops
+the wheels, closes the port and reopens it with exponential backoff.  The tick never waits
+for any of this: :meth:`SerialLink.snapshot` hands it the latest state under a lock.
 
 Timing is real time (``time.monotonic``): a tty cannot run on simulated time.  Stamps handed
 to the daemon are on the daemon's clock.
@@ -13,7 +13,6 @@ to the daemon are on the daemon's clock.
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import logging
 import os
@@ -29,71 +28,24 @@ import serial
 from robotd.clock import Clock
 from robotd.errors import HalError
 from robotd.hal import protocol as p
+from robotd.hal.serial_state import (
+    BadFrameWindow,
+    BoardSnapshot,
+    CommandTracker,
+    LinkStats,
+    LinkTiming,
+    TickOdometry,
+    reason_of,
+    result_name,
+    type_name,
+)
+
+__all__ = ["BoardSnapshot", "LinkStats", "LinkTiming", "SerialFactory", "SerialLink"]
 
 log = logging.getLogger("robotd.hal.serial")
 trace_log = logging.getLogger("robotd.hal.serial.trace")
 
 SerialFactory = Callable[[], Any]  # returns an open pyserial-like port
-
-
-@dataclass(frozen=True)
-class LinkTiming:
-    """The link's time constants (tests shorten them; the defaults suit the real board)."""
-
-    status_hz: float = 20.0  # stream rate asked of the board; 0: poll every keepalive
-    keepalive_s: float = 0.1  # wheel speeds are re-sent this often (board watchdog: 0.3 s)
-    ack_timeout_s: float = 0.05  # a command not acknowledged by then is sent again ...
-    retries: int = 3  # ... at most this many times
-    reply_timeout_s: float = 0.5  # silence (or unacknowledged commands) this long is a fault
-    backoff_min_s: float = 0.1  # first reconnect delay, doubled after each failure ...
-    backoff_max_s: float = 2.0  # ... up to this
-    healthy_reset_s: float = 5.0  # a link healthy this long starts its next backoff afresh
-    bad_frame_limit: int = 5  # this many bad frames ...
-    bad_frame_window_s: float = 1.0  # ... within this window reset the link
-    read_timeout_s: float = 0.01  # how long one read waits: bounds the command latency
-    open_wait_s: float = 1.0  # how long open() waits for the first status
-
-    def __post_init__(self) -> None:
-        if self.status_hz < 0 or self.keepalive_s <= 0 or self.reply_timeout_s <= 0:
-            raise ValueError("link timing constants must be positive")
-        if self.backoff_min_s <= 0 or self.backoff_max_s < self.backoff_min_s:
-            raise ValueError("need 0 < backoff_min_s <= backoff_max_s")
-
-
-@dataclass(frozen=True, slots=True)
-class BoardSnapshot:
-    """What the devices read: the latest status and the odometry integrated from it."""
-
-    connected: bool
-    status: p.Status | None
-    stamp_s: float  # daemon clock, when ``status`` arrived
-    left_mm: float  # cumulative since the link was first opened, across reconnects
-    right_mm: float
-    pong: p.Pong | None
-
-
-@dataclass
-class LinkStats:
-    """Counters for diagnostics and tests."""
-
-    frames_rx: int = 0
-    frames_tx: int = 0
-    bad_frames: int = 0
-    crc_errors: int = 0
-    retries: int = 0
-    nacks: int = 0
-    connects: int = 0
-    failures: int = 0
-    board_resets: int = 0
-
-
-@dataclass
-class _Pending:
-    seq: int
-    frame: bytes
-    deadline_s: float
-    since_s: float  # when the oldest unacknowledged command of this type was first sent
-    tries: int = 1
 
 
 @dataclass
@@ -124,13 +76,12 @@ class SerialLink:
         self._port: Any = None
         self._reader = p.FrameReader()
         self._seq = 0
-        self._pending: dict[int, _Pending] = {}
+        self._pending = CommandTracker(self.timing)
+        self._odometry = TickOdometry()
+        self._bad_frames = BadFrameWindow(self.timing)
         self._targets = _Targets()
         self._fault: str | None = "serial: not connected yet"
         self._handshaken = False
-        self._rebase = True
-        self._ticks: tuple[int, int] = (0, 0)
-        self._uptime_ms = 0
         self._snapshot = BoardSnapshot(False, None, clock.monotonic(), 0.0, 0.0, None)
         self._last_rx_s = 0.0
         self._last_status_s = 0.0
@@ -139,7 +90,6 @@ class SerialLink:
         self._next_keepalive_s = 0.0
         self._backoff_s = self.timing.backoff_min_s
         self._next_attempt_s = 0.0
-        self._bad_times: collections.deque[tuple[float, str]] = collections.deque()
         self._port_fd: int | None = None
         self._wake_r = self._wake_w = -1  # the tick's wake-up pipe, while open
 
@@ -161,7 +111,7 @@ class SerialLink:
             with self._lock:
                 self._users -= 1
             self._close_wake_pipe()
-            raise HalError(f"cannot open serial port {self.port_url}: {_reason(exc)}") from exc
+            raise HalError(f"cannot open serial port {self.port_url}: {reason_of(exc)}") from exc
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="robotd-serial", daemon=True)
         self._thread.start()
@@ -245,7 +195,7 @@ class SerialLink:
                 try:
                     self._connect(now)
                 except (serial.SerialException, OSError, ValueError) as exc:
-                    self._fail(f"serial: cannot open {self.port_url}: {_reason(exc)} "
+                    self._fail(f"serial: cannot open {self.port_url}: {reason_of(exc)} "
                                "(reconnecting)", now, stop_wheels=False)
                 continue
             try:
@@ -272,7 +222,7 @@ class SerialLink:
             self._port.reset_input_buffer()  # stale bytes from before a reconnect
         self._reader.reset()
         self._pending.clear()
-        self._bad_times.clear()
+        self._bad_frames.clear()
         self._last_rx_s = now
         with self._lock:
             self._handshaken = False
@@ -309,11 +259,7 @@ class SerialLink:
 
     def _next_deadline(self, now: float) -> float:
         timing = self.timing
-        deadlines = [self._last_rx_s + timing.reply_timeout_s]
-        for pending in self._pending.values():
-            deadlines.append(pending.since_s + timing.reply_timeout_s)
-            if pending.tries <= timing.retries:
-                deadlines.append(pending.deadline_s)
+        deadlines = [self._last_rx_s + timing.reply_timeout_s, self._pending.next_deadline()]
         if self._handshaken:
             deadlines.append(self._next_keepalive_s)
             deadlines.append(self._last_status_s + timing.reply_timeout_s)
@@ -341,11 +287,11 @@ class SerialLink:
                 self._on_status(p.Status.unpack(frame.payload), now)
             elif frame.msg_type == p.MsgType.ACK:
                 ack = p.Ack.unpack(frame.payload)
-                self._acknowledged(ack.acked_type, frame.seq)
+                self._pending.acknowledged(ack.acked_type, frame.seq)
                 if ack.result != p.AckResult.OK:
                     self.stats.nacks += 1
-                    log.warning("board refused %s: %s", _type_name(ack.acked_type),
-                                _result_name(ack.result))
+                    log.warning("board refused %s: %s", type_name(ack.acked_type),
+                                result_name(ack.result))
             elif frame.msg_type == p.MsgType.PONG:
                 self._on_pong(p.Pong.unpack(frame.payload), frame.seq, now)
             else:
@@ -353,21 +299,14 @@ class SerialLink:
         except p.ProtocolError as exc:
             self._bad_frame(p.BadFrame(f"payload: {exc}", len(frame.payload)), now)
 
-    def _acknowledged(self, msg_type: int, seq: int) -> bool:
-        pending = self._pending.get(msg_type)
-        if pending is not None and pending.seq == seq:
-            del self._pending[msg_type]
-            return True
-        return False
-
     def _on_pong(self, pong: p.Pong, seq: int, now: float) -> None:
-        if not self._acknowledged(p.MsgType.PING, seq) or self._handshaken:
+        if not self._pending.acknowledged(p.MsgType.PING, seq) or self._handshaken:
             return
         if pong.protocol_version != p.PROTOCOL_VERSION:
             self._fail(f"serial: board speaks protocol v{pong.protocol_version}, expected "
                        f"v{p.PROTOCOL_VERSION} (reconnecting)", now)
             return
-        period_ms = self._period_ms()
+        period_ms = self.timing.stream_period_ms
         self._send(p.MsgType.SET_STREAM, p.SetStream(period_ms).pack(), now)
         self._send(p.MsgType.SET_WHEELS, p.SetWheels(0, 0).pack(), now)
         self._next_keepalive_s = now + self.timing.keepalive_s
@@ -375,40 +314,24 @@ class SerialLink:
             self._send(p.MsgType.GET_STATUS, b"", now)
         with self._lock:
             self._handshaken = True
-            self._rebase = True
+            self._odometry.rebase()
             self._targets.wheels = (0, 0)
             self._targets.wheels_dirty = False
             self._targets.pantilt_dirty = self._targets.pantilt is not None
-            self._snapshot = _replace(self._snapshot, pong=pong)
+            self._snapshot = self._snapshot.replace(pong=pong)
         self._connected_s = now
         self._last_status_s = now
         self.stats.connects += 1
 
-    def _period_ms(self) -> int:
-        return 0 if self.timing.status_hz == 0 else round(1000 / self.timing.status_hz)
-
     def _on_status(self, status: p.Status, now: float) -> None:
         self._last_status_s = now
-        left, right = status.left_ticks, status.right_ticks
         with self._lock:
-            snap = self._snapshot
-            left_mm, right_mm = snap.left_mm, snap.right_mm
-            old = snap.status
-            restarted = old is not None and status.uptime_ms < self._uptime_ms
-            if restarted:
+            if self._odometry.update(status):
                 self.stats.board_resets += 1
                 log.warning("the motor board restarted (uptime went back)")
-            if (self._rebase or restarted or old is None
-                    or old.ticks_per_100mm != status.ticks_per_100mm):
-                self._rebase = False  # a new baseline: the board's counters restarted
-            else:
-                per_mm = status.ticks_per_mm
-                left_mm += p.int32_delta(left, self._ticks[0]) / per_mm
-                right_mm += p.int32_delta(right, self._ticks[1]) / per_mm
-            self._ticks = (left, right)
-            self._uptime_ms = status.uptime_ms
+            odo = self._odometry
             self._snapshot = BoardSnapshot(self._handshaken, status, self._clock.monotonic(),
-                                           left_mm, right_mm, snap.pong)
+                                           odo.left_mm, odo.right_mm, self._snapshot.pong)
             recovered = self._handshaken and self._fault is not None
             if recovered:
                 self._fault = None
@@ -422,14 +345,9 @@ class SerialLink:
             self.stats.crc_errors += 1
         if self.trace:
             trace_log.info("rx bad frame (%s, %d bytes)", bad.reason, bad.size)
-        window = self._bad_times
-        window.append((now, bad.reason))
-        while window and window[0][0] < now - self.timing.bad_frame_window_s:
-            window.popleft()
-        if len(window) >= self.timing.bad_frame_limit:
-            crc = sum(1 for _, reason in window if reason == "crc")
-            what = "CRC errors" if crc * 2 >= len(window) else "garbage on the line"
-            self._fail(f"serial: {what} (reconnecting)", now)
+        fault = self._bad_frames.add(now, bad.reason)
+        if fault is not None:
+            self._fail(fault, now)
 
     def _check_timeouts(self, now: float) -> None:
         timing = self.timing
@@ -447,17 +365,16 @@ class SerialLink:
                 # The board answers but does not stream: it restarted (its stream is off
                 # after a reset).  Asking again is cheaper than a reconnect.
                 self._next_stream_fix_s = now + timing.keepalive_s
-                self._send(p.MsgType.SET_STREAM, p.SetStream(self._period_ms()).pack(), now)
-        for msg_type, pending in list(self._pending.items()):
-            if now - pending.since_s > timing.reply_timeout_s:
-                self._fail(f"serial: {_type_name(msg_type)} not acknowledged for "
-                           f"{timing.reply_timeout_s:g} s (reconnecting)", now)
-                return
-            if now >= pending.deadline_s and pending.tries <= timing.retries:
-                pending.tries += 1
-                pending.deadline_s = now + timing.ack_timeout_s
-                self.stats.retries += 1
-                self._write(pending.frame)
+                self._send(p.MsgType.SET_STREAM,
+                           p.SetStream(timing.stream_period_ms).pack(), now)
+        overdue = self._pending.overdue(now)
+        if overdue is not None:
+            self._fail(f"serial: {type_name(overdue)} not acknowledged for "
+                       f"{timing.reply_timeout_s:g} s (reconnecting)", now)
+            return
+        for frame in self._pending.due_retries(now):
+            self.stats.retries += 1
+            self._write(frame)
 
     def _send_due(self, now: float) -> None:
         with self._lock:
@@ -479,10 +396,7 @@ class SerialLink:
         self._seq = (self._seq + 1) & 0xFF
         frame = p.encode_frame(msg_type, self._seq, payload)
         if msg_type != p.MsgType.GET_STATUS:  # answered by a STATUS, not an ACK
-            old = self._pending.get(msg_type)
-            since = old.since_s if old is not None else now
-            self._pending[msg_type] = _Pending(self._seq, frame, now + self.timing.ack_timeout_s,
-                                               since)
+            self._pending.sent(msg_type, self._seq, frame, now)
         if self.trace:
             trace_log.info("tx %s", p.describe(p.RawFrame(msg_type, self._seq, payload)))
         self._write(frame)
@@ -499,7 +413,7 @@ class SerialLink:
             self._fault = reason
             self._handshaken = False
             self._targets.wheels = (0, 0)
-            self._snapshot = _replace(self._snapshot, connected=False)
+            self._snapshot = self._snapshot.replace(connected=False)
         if changed:
             log.warning("%s", reason)
         if self._port is not None:
@@ -530,7 +444,7 @@ class SerialLink:
         with self._lock:
             self._handshaken = False
             self._fault = "serial: closed"
-            self._snapshot = _replace(self._snapshot, connected=False)
+            self._snapshot = self._snapshot.replace(connected=False)
 
 
 def _selectable_fd(port: Any) -> int | None:
@@ -543,30 +457,3 @@ def _selectable_fd(port: Any) -> int | None:
         return None
     return fd if isinstance(fd, int) else None
 
-
-def _replace(snap: BoardSnapshot, **changes: Any) -> BoardSnapshot:
-    values = {name: getattr(snap, name) for name in BoardSnapshot.__slots__}
-    values.update(changes)
-    return BoardSnapshot(**values)
-
-
-def _reason(exc: BaseException) -> str:
-    if isinstance(exc, OSError) and isinstance(exc.errno, int) and exc.errno > 0:
-        return os.strerror(exc.errno)  # pyserial nests the OSError's text in its own
-    text = str(exc)
-    # pyserial wraps OSError as "[Errno 2] could not open port X: [Errno 2] No such file ..."
-    return text.rsplit("] ", 1)[-1] if "] " in text else text
-
-
-def _type_name(msg_type: int) -> str:
-    try:
-        return p.MsgType(msg_type).name
-    except ValueError:
-        return f"type 0x{msg_type:02x}"
-
-
-def _result_name(result: int) -> str:
-    try:
-        return p.AckResult(result).name
-    except ValueError:
-        return f"result {result}"
