@@ -195,6 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate.add_argument("image", metavar="IMAGE")
     calibrate.add_argument("--object", required=True, metavar="LABEL")
     calibrate.add_argument("--roi", required=True, metavar="X,Y,W,H")
+    _add_config_args(calibrate)
     calibrate.add_argument("--json", action="store_true")
     calibrate.set_defaults(handler=_handler("robotd.vision.tools:cmd_calibrate"))
 

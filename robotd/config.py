@@ -170,6 +170,8 @@ class ColourConfig:
     val_max: int = 255
     min_area_px: int = 20
     size_m: float = 0.2
+    base_height_m: float = 0.0  # height of the object's lowest visible edge above the floor
+    top_height_m: float = 0.0  # height of its top edge (0: unknown), used when the base is cut
 
     def __post_init__(self) -> None:
         for name in ("hue_min", "hue_max"):
@@ -183,13 +185,22 @@ class ColourConfig:
         _check(1 <= self.min_area_px <= 1_000_000, "min_area_px", self.min_area_px,
                "must be in [1, 1000000]")
         _check(0 < self.size_m <= 10, "size_m", self.size_m, "must be in (0, 10]")
+        _check(0 <= self.base_height_m <= 5, "base_height_m", self.base_height_m,
+               "must be in [0, 5]")
+        _check(self.top_height_m == 0 or self.base_height_m < self.top_height_m <= 5,
+               "top_height_m", self.top_height_m, "must be 0 (unknown) or in (base_height_m, 5]")
 
 
 def _default_objects() -> dict[str, ColourConfig]:
+    # Heights and sizes of the PBIG objects (docs/vision.md): a 0.2 m cube; the goal's blue
+    # floor patch and the panel above it; the charger's green panel 0.04..0.28 m up the wall.
     return {
-        "box": ColourConfig(hue_min=170, hue_max=15, sat_min=120, val_min=60, size_m=0.2),
-        "goal": ColourConfig(hue_min=100, hue_max=130, sat_min=120, val_min=50, size_m=0.35),
-        "charger": ColourConfig(hue_min=45, hue_max=85, sat_min=120, val_min=50, size_m=0.25),
+        "box": ColourConfig(hue_min=170, hue_max=15, sat_min=120, val_min=60, size_m=0.2,
+                            top_height_m=0.2),
+        "goal": ColourConfig(hue_min=100, hue_max=130, sat_min=120, val_min=50, size_m=0.35,
+                             top_height_m=0.28),
+        "charger": ColourConfig(hue_min=45, hue_max=85, sat_min=120, val_min=50, size_m=0.25,
+                                base_height_m=0.04, top_height_m=0.28),
     }
 
 
@@ -205,7 +216,7 @@ class VisionConfig:
     objects: dict[str, ColourConfig] = field(default_factory=_default_objects)
     cleanup: Literal["roi", "frame", "none"] = "roi"
     open_kernel_px: int = 3  # morphological opening removes speckle noise smaller than this
-    head_forward_mm: float = 0.0
+    head_forward_mm: float = 40.0
 
     def __post_init__(self) -> None:
         _check(bool(self.objects), "objects", self.objects, "must name at least one object")

@@ -46,12 +46,14 @@ _BORDER_CONFIDENCE = 0.5
 
 @dataclass(frozen=True, slots=True)
 class _ColourRange:
-    """An object's HSV range as inRange bounds: one pair, or two when the hue wraps."""
+    """An object's HSV range as inRange bounds (two pairs when the hue wraps), and its shape."""
 
     label: str
     bounds: tuple[tuple[npt.NDArray[np.uint8], npt.NDArray[np.uint8]], ...]
     min_area_px: int
     size_m: float
+    base_height_m: float
+    top_height_m: float
 
 
 def _colour_range(label: str, colour: ColourConfig) -> _ColourRange:
@@ -65,7 +67,8 @@ def _colour_range(label: str, colour: ColourConfig) -> _ColourRange:
     else:  # wraps around 180: [hue_min, 179] and [0, hue_max]
         bounds = ((bound(colour.hue_min, lo_s, lo_v), bound(179, hi_s, hi_v)),
                   (bound(0, lo_s, lo_v), bound(colour.hue_max, hi_s, hi_v)))
-    return _ColourRange(label, bounds, colour.min_area_px, colour.size_m)
+    return _ColourRange(label, bounds, colour.min_area_px, colour.size_m, colour.base_height_m,
+                        colour.top_height_m)
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +80,8 @@ class _Blob:
     v_px: float
     bbox_px: tuple[int, int, int, int]
     fill: float  # area over bounding-box area: low for a scattered cloud
+    base_px: int  # the row below the lowest part of the object in the blob's columns
+    top_px: int  # the top row of its highest part there
 
 
 class ObjectExtractor:
@@ -146,15 +151,28 @@ class ObjectExtractor:
         """
         image = self.check_image(image_bgr)
         cv2.cvtColor(image, cv2.COLOR_BGR2HSV, dst=self._hsv)
+        masks = [self._segment(i, colour) for i, colour in enumerate(self._ranges)]
+        self._has_frame = True
         detections: list[Detection] = []
         for i, colour in enumerate(self._ranges):
-            mask = self._segment(i, colour)
-            blob = self._largest_blob(mask, colour.min_area_px)
+            blob = self._largest_blob(masks[i], colour.min_area_px)
             self._blobs[colour.label] = blob
             if blob is not None:
-                detections.append(self._detection(colour, blob, pan_deg, tilt_deg))
-        self._has_frame = True
+                hidden = self._base_hidden(blob, masks, i)
+                detections.append(self._detection(colour, blob, pan_deg, tilt_deg, hidden))
         return detections
+
+    @staticmethod
+    def _base_hidden(blob: _Blob, masks: list[npt.NDArray[np.uint8]], own: int) -> bool:
+        """Whether another object's pixels lie right under the blob: its base is hidden.
+
+        (The box in front of the goal's panel cuts the panel off at the box's top edge, and
+        that edge is not the panel's base.)
+        """
+        x, _, w, _ = blob.bbox_px
+        rows = slice(blob.base_px, blob.base_px + 2)
+        return any(k != own and cv2.countNonZero(mask[rows, x:x + w]) > 0
+                   for k, mask in enumerate(masks))
 
     def mask(self, label: str) -> npt.NDArray[np.uint8]:
         """The last frame's mask of ``label`` (255 inside the colour range), as labelled.
@@ -197,8 +215,9 @@ class ObjectExtractor:
         # frame, at a fraction of the cost when the object is small.
         rx, ry, rw, rh = cv2.boundingRect(mask)
         labels = self._labels_flat[: rw * rh].reshape(rh, rw)
-        count, _, stats, centroids = cv2.connectedComponentsWithStats(
+        count, _, cc_stats, centroids = cv2.connectedComponentsWithStats(
             mask[ry:ry + rh, rx:rx + rw], labels=labels, connectivity=8, ltype=cv2.CV_32S)
+        stats = cast("npt.NDArray[np.int32]", cc_stats)
         if count <= 1:
             return None
         areas = stats[1:, cv2.CC_STAT_AREA]
@@ -209,18 +228,20 @@ class ObjectExtractor:
                 return None
             x, y, w, h = (int(v) for v in stats[best + 1, :4])
             u, v = centroids[best + 1]
-            return _Blob(area, rx + float(u), ry + float(v), (rx + x, ry + y, w, h),
-                         area / float(w * h))
+            bbox = (rx + x, ry + y, w, h)
+            return _Blob(area, rx + float(u), ry + float(v), bbox, area / float(w * h),
+                         *_extent(stats, min_area_px, bbox, rx, ry))
         # Largest first; only the few that could pass the minimum are worth opening.
         order = np.argsort(areas)[::-1][:_CANDIDATES]
         for index in order:
             if int(areas[index]) < min_area_px:
                 return None
             blob = self._opened_blob(labels, int(index) + 1, stat=stats[index + 1],
-                                     min_area_px=min_area_px,
-                                     rx=rx, ry=ry)
+                                     min_area_px=min_area_px, rx=rx, ry=ry)
             if blob is not None:
-                return blob
+                base, top = _extent(stats, min_area_px, blob.bbox_px, rx, ry)
+                return _Blob(blob.area_px, blob.u_px, blob.v_px, blob.bbox_px, blob.fill,
+                             max(base, blob.base_px), min(top, blob.top_px))
         return None
 
     def _opened_blob(self, labels: npt.NDArray[np.int32], label: int, *,
@@ -251,19 +272,14 @@ class ObjectExtractor:
         x0 += rx
         y0 += ry
         return _Blob(round(area), x0 + moments["m10"] / area, y0 + moments["m01"] / area,
-                     (x0 + bx, y0 + by, bw, bh), area / float(bw * bh))
+                     (x0 + bx, y0 + by, bw, bh), area / float(bw * bh), y0 + by + bh, y0 + by)
 
     def _detection(self, colour: _ColourRange, blob: _Blob, pan_deg: float,
-                   tilt_deg: float | None) -> Detection:
+                   tilt_deg: float | None, base_hidden: bool) -> Detection:
         head, cam = self.head, self.camera
-        x, y, w, h = blob.bbox_px
+        x, _, w, _ = blob.bbox_px
         head_bearing = head.bearing_deg(blob.u_px, blob.v_px, tilt_deg)
-        cut_below = y + h >= cam.height_px
-        distance = None if cut_below else head.ground_range_m(blob.u_px, y + h - 0.5, tilt_deg)
-        if distance is None:
-            # The base is out of the picture (too close, or seen above the horizon): fall back
-            # on the apparent size, as the paper maps the area to the distance.
-            distance = cam.focal_px * colour.size_m / math.sqrt(blob.area_px)
+        distance = self._distance_m(colour, blob, tilt_deg, base_hidden)
         bearing, distance = head.to_body(head_bearing, distance, pan_deg)
         confidence = 1.0 - math.exp(-blob.area_px / (2.0 * colour.min_area_px))
         confidence *= min(1.0, blob.fill / 0.5)
@@ -278,6 +294,46 @@ class ObjectExtractor:
             confidence=max(confidence, 1e-3),
             bbox_px=blob.bbox_px,
         )
+
+    def _distance_m(self, colour: _ColourRange, blob: _Blob, tilt_deg: float | None,
+                    base_hidden: bool) -> float:
+        """Distance from the pan axis to the object's near side (docs/vision.md, "distance").
+
+        In order of trust: the floor (or ``base_height_m``) plane under the object's lowest
+        edge; the plane of its top edge (``top_height_m``) when its base is out of the picture
+        (touching the robot); its apparent size when both are.
+        """
+        head = self.head
+        u = blob.u_px
+        if blob.base_px < self.camera.height_px and not base_hidden:
+            distance = head.plane_range_m(u, blob.base_px - 0.5, colour.base_height_m, tilt_deg)
+            if distance is not None:
+                return distance
+        top = blob.top_px
+        if colour.top_height_m > 0 and top > 0:
+            distance = head.plane_range_m(u, top - 0.5, colour.top_height_m, tilt_deg)
+            if distance is not None:
+                return distance
+        return self.camera.focal_px * colour.size_m / math.sqrt(blob.area_px)
+
+
+def _extent(stats: npt.NDArray[np.int32], min_area_px: int, bbox: tuple[int, int, int, int],
+            rx: int, ry: int) -> tuple[int, int]:
+    """(row below the lowest, top row of the highest) part over or under ``bbox``.
+
+    An object can fall apart into parts stacked in the image -- the goal's panel on the wall
+    and its patch on the floor -- and its distance is that of the lowest one.  Parts smaller
+    than the minimum area are speckle and do not count.
+    """
+    x, y, w, h = bbox
+    left = stats[1:, 0] + rx
+    right = left + stats[1:, 2]
+    parts = (stats[1:, 4] >= min_area_px) & (left < x + w) & (right > x)
+    if not parts.any():
+        return y + h, y
+    tops = stats[1:, 1][parts] + ry
+    bottoms = tops + stats[1:, 3][parts]
+    return max(int(bottoms.max()), y + h), min(int(tops.min()), y)
 
 
 def wrap_deg(angle_deg: float) -> float:

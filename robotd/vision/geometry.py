@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 from robotd.hal.camera_model import PinholeCamera
 
-# A ray must point at least this steeply down (radians of its z component over its length)
-# for its floor intersection to be trusted: near the horizon one pixel spans metres.
-_MIN_DOWN = 0.02
+# A ray must climb or fall at least this steeply (its z component over its length) for its
+# intersection with a horizontal plane to be trusted: near the horizon one pixel spans metres.
+_MIN_SLOPE = 0.02
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,34 +55,42 @@ class HeadGeometry:
         x, y, _ = self.ray(u_px, v_px, tilt_deg)
         return math.degrees(math.atan2(y, x))
 
-    def ground_point_m(self, u_px: float, v_px: float, tilt_deg: float | None = None
-                       ) -> tuple[float, float] | None:
-        """Where the ray through (u, v) meets the floor, head frame (x, y) metres.
+    def plane_point_m(self, u_px: float, v_px: float, plane_z_m: float = 0.0,
+                      tilt_deg: float | None = None) -> tuple[float, float] | None:
+        """Where the ray through (u, v) meets the horizontal plane ``plane_z_m`` above the floor.
 
-        ``None`` when the ray does not point down steeply enough to meet the floor at a
-        trustworthy distance.
+        Head frame (x, y) metres; ``None`` when the ray runs away from the plane or too close
+        to parallel with it for the distance to be trusted (near the horizon one pixel spans
+        metres).
         """
         x, y, z = self.ray(u_px, v_px, tilt_deg)
+        rise = plane_z_m - self.height_m
         norm = math.sqrt(x * x + y * y + z * z)
-        if z >= -_MIN_DOWN * norm:
+        if abs(z) < _MIN_SLOPE * norm or z * rise <= 0.0:
             return None
-        t = self.height_m / -z
+        t = rise / z
         return t * x, t * y
+
+    def plane_range_m(self, u_px: float, v_px: float, plane_z_m: float = 0.0,
+                      tilt_deg: float | None = None) -> float | None:
+        """Horizontal distance from the pan axis to the point of that plane seen at (u, v)."""
+        point = self.plane_point_m(u_px, v_px, plane_z_m, tilt_deg)
+        if point is None:
+            return None
+        return math.hypot(*point)
 
     def ground_range_m(self, u_px: float, v_px: float, tilt_deg: float | None = None
                        ) -> float | None:
         """Horizontal distance from the pan axis to the floor point seen at (u, v)."""
-        point = self.ground_point_m(u_px, v_px, tilt_deg)
-        if point is None:
-            return None
-        return math.hypot(*point)
+        return self.plane_range_m(u_px, v_px, 0.0, tilt_deg)
 
     def nearest_floor_m(self, tilt_deg: float | None = None) -> float | None:
         """The distance at which the floor enters the picture (its bottom row, centre column)."""
         cam = self.camera
         return self.ground_range_m(cam.cx, cam.height_px - 0.5, tilt_deg)
 
-    def to_body(self, bearing_deg: float, range_m: float, pan_deg: float) -> tuple[float, float]:
+    def to_body(self, bearing_deg: float, range_m: float, pan_deg: float
+                ) -> tuple[float, float]:
         """(bearing_deg, range_m) from the head (panned by ``pan_deg``) to the robot body."""
         if self.forward_m == 0.0:
             return bearing_deg + pan_deg, range_m
