@@ -55,6 +55,7 @@ class Face:
     vertices: list[int]
     normal: Vec3
     colour: Colour
+    offset: float = 0.0  # normal . (any point of the face): the camera sees it from above this
     decals: list[Face] = field(default_factory=list)
 
 
@@ -101,7 +102,8 @@ def prism_faces(first: int, footprint: list[tuple[float, float]], colour: Colour
         (x0, y0), (x1, y1) = footprint[i], footprint[j]
         length = ((x1 - x0) ** 2 + (y1 - y0) ** 2) ** 0.5
         normal = ((y1 - y0) / length, -(x1 - x0) / length, 0.0)
-        faces.append(Face([first + i, first + j, first + n + j, first + n + i], normal, colour))
+        faces.append(Face([first + i, first + j, first + n + j, first + n + i], normal, colour,
+                          normal[0] * x0 + normal[1] * y0))
     faces.append(Face([first + n + i for i in range(n)], (0.0, 0.0, 1.0), colour))
     return faces
 
@@ -151,4 +153,7 @@ def build_mesh() -> Mesh:
             host = next(f for f in faces if f.normal[:2] == panel.normal)
             host.decals.append(_panel_face(mesh, panel, colour))
         mesh.prisms.append(Prism(wall.name, faces, footprint))
+    for face in [*mesh.floor, *mesh.room, *(f for p in mesh.prisms for f in p.faces)]:
+        x, y, z = mesh.vertices[face.vertices[0]]
+        face.offset = face.normal[0] * x + face.normal[1] * y + face.normal[2] * z
     return mesh

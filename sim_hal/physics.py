@@ -49,6 +49,18 @@ _OVERLAP_TOLERANCE_M = 1e-6
 _CONTACT_ITERATIONS = 4
 _BUMP_THRESHOLD_M = 1e-4  # a push-back larger than this per substep counts as a bump
 _FRICTION_GYRATION = 0.383  # mean distance from a square's centre over its side
+_NEAR_MARGIN_M = 0.1  # the robot's obstacle shortlist holds within this much travel
+
+
+def _near(x: float, y: float, reach_m: float) -> tuple[Rect, ...]:
+    """The obstacles within ``reach_m`` of a point."""
+    found = []
+    for rect in OBSTACLES:
+        dx = max(rect.x_min - x, 0.0, x - rect.x_max)
+        dy = max(rect.y_min - y, 0.0, y - rect.y_max)
+        if dx * dx + dy * dy < reach_m * reach_m:
+            found.append(rect)
+    return tuple(found)
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,11 +108,37 @@ class Physics:
     wheels turn, so a standing robot consumes no randomness.
     """
 
-    __slots__ = ("_bumped_behind", "_c2", "_half", "_normal_at", "_normals", "_reach2",
-        "box_heading", "box_x", "box_y", "bump_left", "bump_right", "bumped", "enc_left_m",
-        "enc_right_m", "mismatch_left", "mismatch_right", "params", "pushing", "robot_heading",
-        "robot_x", "robot_y", "slip_left", "slip_right", "target_left", "target_right",
-        "wheel_left", "wheel_right")
+    __slots__ = (
+        "_bumped_behind",
+        "_c2",
+        "_half",
+        "_near_robot",
+        "_near_robot_at",
+        "_normal_at",
+        "_normals",
+        "_reach2",
+        "box_heading",
+        "box_x",
+        "box_y",
+        "bump_left",
+        "bump_right",
+        "bumped",
+        "enc_left_m",
+        "enc_right_m",
+        "mismatch_left",
+        "mismatch_right",
+        "params",
+        "pushing",
+        "robot_heading",
+        "robot_x",
+        "robot_y",
+        "slip_left",
+        "slip_right",
+        "target_left",
+        "target_right",
+        "wheel_left",
+        "wheel_right",
+    )
 
     def __init__(self, params: PhysicsParams, normals: Callable[[], list[float]]) -> None:
         self.params = params
@@ -122,6 +160,9 @@ class Physics:
         self.bumped = False
         self.bump_left = self.bump_right = False  # the front bumper's two switches
         self._bumped_behind = False
+        # The obstacles near the robot, found again once it has moved _NEAR_MARGIN_M away.
+        self._near_robot: tuple[Rect, ...] = OBSTACLES
+        self._near_robot_at = (math.inf, math.inf)
 
     def place(self, robot: tuple[float, float, float], box: tuple[float, float, float],
               mismatch: tuple[float, float]) -> None:
@@ -134,6 +175,7 @@ class Physics:
         self.mismatch_left, self.mismatch_right = mismatch
         self.pushing = self.bumped = self.bump_left = self.bump_right = False
         self._normal_at = []  # a fresh episode draws fresh slip noise
+        self._near_robot_at = (math.inf, math.inf)
 
     def save(self) -> tuple[object, ...]:
         """The whole mutable state, for :meth:`load` (a refused reset restores it)."""
@@ -217,6 +259,13 @@ class Physics:
         self.bump_left = self.bump_right = False
         dx, dy = self.robot_x - self.box_x, self.robot_y - self.box_y
         near_box = dx * dx + dy * dy < self._reach2
+        ax, ay = self._near_robot_at
+        if (self.robot_x - ax) ** 2 + (self.robot_y - ay) ** 2 > (_NEAR_MARGIN_M / 2) ** 2:
+            # Travel within a substep is far below the margin, so the shortlist stays valid.
+            self._near_robot = _near(self.robot_x, self.robot_y, radius + _NEAR_MARGIN_M)
+            self._near_robot_at = (self.robot_x, self.robot_y)
+        near_robot = self._near_robot
+        box_moved = False
         for _ in range(_CONTACT_ITERATIONS):
             moved_box = False
             if near_box:
@@ -225,12 +274,12 @@ class Physics:
                                   cos_b, sin_b, half)
                 if c is not None:  # the robot shoves the box away from itself
                     self._push_box(-c.normal_x, -c.normal_y, c.depth_m, c.point_x, c.point_y)
-                    pushing = moved_box = True
+                    pushing = moved_box = box_moved = True
             if moved_box:
                 for _pass in range(_CONTACT_ITERATIONS):
                     if not self._box_against_walls():
                         break
-            for rect in OBSTACLES:
+            for rect in near_robot:
                 c = circle_rect(self.robot_x, self.robot_y, radius, rect)
                 if c is not None:
                     self.robot_x += c.normal_x * c.depth_m
@@ -246,13 +295,35 @@ class Physics:
                 self.robot_x += c.normal_x * c.depth_m
                 self.robot_y += c.normal_y * c.depth_m
                 self._bump(c.normal_x, c.normal_y, c.depth_m)
-        if self.overlaps():
+        if self._overlapping(near_robot, near_box, box_moved):
             (self.robot_x, self.robot_y, self.robot_heading,
              self.box_x, self.box_y, self.box_heading) = prev
             self.bump_left = self.bump_right = True
         self.pushing = pushing
         self.bumped = self.bump_left or self.bump_right or self._bumped_behind
         self._bumped_behind = False
+
+    def _overlapping(self, near_robot: tuple[Rect, ...], near_box: bool,
+                     box_moved: bool) -> bool:
+        """:meth:`overlaps` for what this substep may have changed (the hot path's check)."""
+        radius = self.params.robot_radius_m
+        for rect in near_robot:
+            c = circle_rect(self.robot_x, self.robot_y, radius, rect)
+            if c is not None and c.depth_m > _OVERLAP_TOLERANCE_M:
+                return True
+        if not near_box:
+            return False
+        cos_b, sin_b = math.cos(self.box_heading), math.sin(self.box_heading)
+        c = circle_square(self.robot_x, self.robot_y, radius, self.box_x, self.box_y, cos_b,
+                          sin_b, self._half)
+        if c is not None and c.depth_m > _OVERLAP_TOLERANCE_M:
+            return True
+        if box_moved:
+            for rect in OBSTACLES:
+                c = square_rect(self.box_x, self.box_y, cos_b, sin_b, self._half, rect)
+                if c is not None and c.depth_m > _OVERLAP_TOLERANCE_M:
+                    return True
+        return False
 
     def _bump(self, nx: float, ny: float, depth_m: float) -> None:
         """Record a push-back of the robot: which front bumper switch it presses, if any."""

@@ -93,6 +93,8 @@ class Renderer:
         box_footprint = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]  # replaced per frame
         self._box = Prism("box", prism_faces(self._static_count, box_footprint, BOX_BGR),
                           box_footprint)
+        statics = [p.footprint for p in self._mesh.prisms]
+        self._static_separators = [[_separator(a, b) for b in statics] for a in statics]
         self._frame_bytes = w * h * 3
         self._bank_seed: int | None = None
         self._bank_pos = np.zeros(0, np.uint8)
@@ -147,24 +149,23 @@ class Renderer:
             (x0, y0), (x1, y1) = self._box.footprint[i], self._box.footprint[j]
             length = math.hypot(x1 - x0, y1 - y0)
             face.normal = ((y1 - y0) / length, -(x1 - x0) / length, 0.0)
+            face.offset = face.normal[0] * x0 + face.normal[1] * y0
+        self._box.faces[4].offset = scene.box_size_m  # the top
 
         rows = camera_rotation(scene.camera_yaw_rad, scene.camera_pitch_rad)
         eye = (scene.camera_x_m, scene.camera_y_m, scene.camera_z_m)
         cam = (self._vertices - np.asarray(eye)) @ np.asarray(rows).T
         points: list[list[float]] = cam.tolist()
-        world: list[list[float]] = self._vertices.tolist()
 
         mesh = self._mesh
         for face in mesh.floor:
             self._fill(out, face, points, _lit(face.colour, 1.0, gains))
         for face in mesh.room:
             self._fill(out, face, points, _lit(face.colour, shades[id(face)], gains))
-        for prism in self._draw_order([*mesh.prisms, self._box], eye):
+        for prism in self._draw_order(eye):
             for face in prism.faces:
-                p0 = world[face.vertices[0]]
                 n = face.normal
-                if ((eye[0] - p0[0]) * n[0] + (eye[1] - p0[1]) * n[1]
-                        + (eye[2] - p0[2]) * n[2]) <= 0.0:
+                if eye[0] * n[0] + eye[1] * n[1] + eye[2] * n[2] <= face.offset:
                     continue  # faces away from the camera
                 shade = shades.get(id(face))
                 if shade is None:
@@ -202,27 +203,35 @@ class Renderer:
             self._shade_cache = (lighting, shades)
         return shades
 
-    @staticmethod
-    def _draw_order(prisms: list[Prism], eye: tuple[float, float, float]) -> list[Prism]:
+    def _draw_order(self, eye: tuple[float, float, float]) -> list[Prism]:
         """Far to near: each prism after every prism it may hide."""
+        prisms = [*self._mesh.prisms, self._box]
         n = len(prisms)
-        before: list[set[int]] = [set() for _ in range(n)]  # before[j]: drawn before j
+        before: list[list[int]] = [[] for _ in range(n)]  # before[j]: drawn before j
+        box = n - 1
         for i in range(n):
             for j in range(i + 1, n):
-                order = _separated_order(prisms[i].footprint, prisms[j].footprint, eye)
-                if order > 0:
-                    before[j].add(i)
-                elif order < 0:
-                    before[i].add(j)
+                if j == box:
+                    separator = _separator(prisms[i].footprint, prisms[j].footprint)
+                else:
+                    separator = self._static_separators[i][j]
+                if separator is None:
+                    continue
+                nx, ny, middle = separator  # i lies below the line, j above it
+                if eye[0] * nx + eye[1] * ny >= middle:
+                    before[j].append(i)  # the camera is on j's side: j may hide i
+                else:
+                    before[i].append(j)
         drawn: list[Prism] = []
-        left = set(range(n))
-        while left:
-            ready = [k for k in left if not before[k] & left]
+        done = [False] * n
+        while len(drawn) < n:
+            ready = [k for k in range(n) if not done[k] and all(done[m] for m in before[k])]
             if not ready:  # no consistent order (cannot happen here): farthest first
-                ready = [max(left, key=lambda k: _distance2(prisms[k].footprint, eye))]
-            for k in sorted(ready, key=lambda k: -_distance2(prisms[k].footprint, eye)):
+                ready = [max((k for k in range(n) if not done[k]),
+                             key=lambda k: _distance2(prisms[k].footprint, eye))]
+            for k in ready:
                 drawn.append(prisms[k])
-                left.discard(k)
+                done[k] = True
         return drawn
 
     # --- sensor noise ---------------------------------------------------------------------
@@ -264,41 +273,48 @@ def _clip(poly: list[list[float]], gx: float, gy: float) -> list[list[float]]:
     planes = ((0.0, 0.0, 1.0, -_NEAR_M), (-1.0, 0.0, gx, 0.0), (1.0, 0.0, gx, 0.0),
               (0.0, -1.0, gy, 0.0), (0.0, 1.0, gy, 0.0))
     for a, b, c, d in planes:  # keep a x + b y + c z + d >= 0
-        if len(poly) < 3:
-            return poly
+        sides = [a * p[0] + b * p[1] + c * p[2] + d for p in poly]
+        if min(sides) >= 0.0:
+            continue  # wholly on the kept side of this plane
+        if max(sides) < 0.0:
+            return []
         kept: list[list[float]] = []
-        prev = poly[-1]
-        prev_s = a * prev[0] + b * prev[1] + c * prev[2] + d
-        for cur in poly:
-            cur_s = a * cur[0] + b * cur[1] + c * cur[2] + d
+        prev, prev_s = poly[-1], sides[-1]
+        for cur, cur_s in zip(poly, sides, strict=True):
             if (cur_s >= 0.0) != (prev_s >= 0.0):
                 t = prev_s / (prev_s - cur_s)
-                kept.append([prev[k] + t * (cur[k] - prev[k]) for k in range(3)])
+                kept.append([prev[0] + t * (cur[0] - prev[0]), prev[1] + t * (cur[1] - prev[1]),
+                             prev[2] + t * (cur[2] - prev[2])])
             if cur_s >= 0.0:
                 kept.append(cur)
             prev, prev_s = cur, cur_s
+        if len(kept) < 3:
+            return []
         poly = kept
     return poly
 
 
-def _separated_order(a: list[tuple[float, float]], b: list[tuple[float, float]],
-                     eye: tuple[float, float, float]) -> int:
-    """+1: draw ``a`` before ``b``; -1: ``b`` before ``a``; 0: no separating edge found."""
+def _separator(a: list[tuple[float, float]], b: list[tuple[float, float]],
+               ) -> tuple[float, float, float] | None:
+    """A line ``nx x + ny y = middle`` with footprint ``a`` below it and ``b`` above it.
+
+    For two disjoint convex polygons one of their edges' normals separates them (the
+    separating axis theorem); ``None`` if they overlap.
+    """
     for poly in (a, b):
-        n = len(poly)
-        for i in range(n):
-            (x0, y0), (x1, y1) = poly[i], poly[(i + 1) % n]
+        count = len(poly)
+        for i in range(count):
+            (x0, y0), (x1, y1) = poly[i], poly[(i + 1) % count]
             nx, ny = y1 - y0, x0 - x1
             a_lo = min(x * nx + y * ny for x, y in a)
             a_hi = max(x * nx + y * ny for x, y in a)
             b_lo = min(x * nx + y * ny for x, y in b)
             b_hi = max(x * nx + y * ny for x, y in b)
-            eye_s = eye[0] * nx + eye[1] * ny
-            if a_hi <= b_lo + 1e-9:  # a below the line, b above it
-                return 1 if eye_s >= (a_hi + b_lo) / 2.0 else -1
+            if a_hi <= b_lo + 1e-9:
+                return nx, ny, (a_hi + b_lo) / 2.0
             if b_hi <= a_lo + 1e-9:
-                return -1 if eye_s >= (b_hi + a_lo) / 2.0 else 1
-    return 0
+                return -nx, -ny, -(b_hi + a_lo) / 2.0
+    return None
 
 
 def _distance2(footprint: list[tuple[float, float]], eye: tuple[float, float, float]) -> float:
