@@ -282,6 +282,7 @@ class ControlServer:
             return cast(bytes, self._packer.pack(reply))
         except (TypeError, ValueError, OverflowError) as exc:
             log.error("control: reply to %r is not plain data: %s", reply.get("cmd"), exc)
+            self.errors += 1
             fallback = _error(f"internal error: the reply of {reply.get('cmd')!r} "
                               "could not be encoded")
             if "id" in reply:

@@ -33,17 +33,18 @@ def test_a_real_sub_socket_receives_every_topic_as_documented(publisher, clock, 
             elif publisher.due(topic):
                 assert publisher.publish(topic, example_fields(topic))
     received = collect(sub, publisher.stats["sent"] - sent_before)
-    seen = {topic for topic, _ in received}
+    seen = {name for name, _ in received}
     assert seen == set(TOPICS)
     last_seq: dict[str, int] = {}
-    for topic, message in received:
-        assert check_message(topic, message, strict=True) == [], (topic, message)
+    for name, message in received:
+        assert check_message(name, message, strict=True) == [], (name, message)
         assert message["v"] == SCHEMA_VERSION
         assert message["robot"] == "r1"
         assert abs(message["t"] - clock.wall()) < 60
-        if topic in last_seq:
-            assert message["seq"] == last_seq[topic] + 1, (topic, message["seq"])
-        last_seq[topic] = message["seq"]
+        if name in last_seq:
+            assert message["seq"] == last_seq[name] + 1, (name, message["seq"])
+        last_seq[name] = message["seq"]
+    assert set(last_seq) == set(TOPICS)
     health = [m for t, m in received if t == "health"]
     assert health[-1]["telemetry"]["sent"] > 0  # the publisher's own counters ride along
     sub.close()
@@ -68,7 +69,7 @@ def test_rate_limits_hold_at_the_configured_rates(clock, zctx, jitter):
     rng = random.Random(1)
     duration_s = 20.0
     start_s = clock.monotonic()
-    sent = dict.fromkeys(TOPICS, 0)
+    sent: dict[str, int] = dict.fromkeys(TOPICS, 0)
     while clock.monotonic() - start_s < duration_s:
         # 10 Hz ticks, each up to `jitter` of a period early or late
         clock.advance(0.1 * (1 + rng.uniform(-jitter, jitter)))
@@ -290,14 +291,17 @@ def test_ipc_endpoints_bind_and_report_themselves(clock, tmp_path, zctx):
 def test_check_message_finds_what_is_wrong():
     good = {"v": 1, "seq": 1, "t": 1.0, "mono": 2.0, "robot": "r", **example_fields("asm")}
     assert check_message("asm", good, strict=True) == []
-    bad = {**good, "seq": "one", "task": 3, "wheels_mm_s": [1.0, "fast"], "extra": 1}
-    del bad["action"]
+    bad = {**good, "seq": "one", "task": 3, "sbm": {"push": "high"}, "dbm": {"pf": "x"},
+           "extra": 1}
+    del bad["primitive"]
     problems = check_message("asm", bad, strict=True)
-    assert "asm: missing 'action'" in problems
+    assert "asm: missing 'primitive'" in problems
     assert any(p.startswith("asm.seq") for p in problems)
     assert any(p.startswith("asm.task") for p in problems)
-    assert any(p.startswith("asm.wheels_mm_s[1]") for p in problems)
+    assert any(p.startswith("asm.sbm.push") for p in problems)
+    assert any(p.startswith("asm.dbm") for p in problems)  # a map, but not a FiredDbm
     assert "asm: unexpected key 'extra'" in problems
+    assert check_message("asm", {**good, "extra": 1}) == []  # consumers ignore new keys
     assert check_message("asm", [1, 2]) == ["asm: payload is list, not a map"]
     assert check_message("gossip", {}) == ["unknown topic 'gossip'"]
 

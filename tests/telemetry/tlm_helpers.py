@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import msgpack
 import zmq
@@ -13,8 +14,8 @@ from robotd.telemetry import TelemetryPublisher
 from robotd.telemetry_schema import example_fields
 
 
-def make_publisher(clock: SimClock, **config: object) -> TelemetryPublisher:
-    settings: dict[str, object] = {"endpoint": "tcp://127.0.0.1:*"}
+def make_publisher(clock: SimClock, **config: Any) -> TelemetryPublisher:
+    settings: dict[str, Any] = {"endpoint": "tcp://127.0.0.1:*"}
     settings.update(config)
     publisher = TelemetryPublisher(TelemetryConfig(**settings), robot_id="r1", clock=clock)
     publisher.open()
