@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable, Iterator
 
@@ -40,6 +41,22 @@ class StubCamera(Camera):
 
 
 WaitFor = Callable[..., bool]
+OUR_THREADS = ("robotd-serial", "sim-firmware", "robotd-camera")
+
+
+@pytest.fixture(autouse=True)
+def no_leaked_device_threads() -> Iterator[None]:
+    """Our I/O threads are daemons (the suite's own check skips those): check them here."""
+    before = set(threading.enumerate())
+    yield
+    deadline = time.monotonic() + 2.0
+    while True:
+        leaked = [t.name for t in threading.enumerate()
+                  if t not in before and t.is_alive() and t.name in OUR_THREADS]
+        if not leaked or time.monotonic() > deadline:
+            break
+        time.sleep(0.01)
+    assert not leaked, f"device threads left running: {leaked}"
 
 
 @pytest.fixture
