@@ -125,7 +125,7 @@ class SceneMaker:
         except SimInputError:
             return None
         world.set_head_target(pan_deg, tilt_deg)
-        world.step(1.0)  # the servos get there; the wheels stand still
+        world.step(0.25)  # the servos get there (200 deg/s); the wheels stand still
         pan, tilt = world.head_angles_deg()
         # A random moment of the episode's slowly drifting light.
         scene = dataclasses.replace(world.scene(), time_s=float(self.rng.uniform(0.0, 120.0)))
