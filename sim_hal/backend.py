@@ -19,6 +19,7 @@ battery     1.0     initial charge fraction
 drain       1.0     time-lapse factor of the battery (drain and charge)
 physics_hz  100     physics substeps per second
 watchdog_ms 300     the motor board's command watchdog (0 disables it)
+link        (none)  ``pty``: the body through the emulated serial board (real time only)
 =========== ======= ==============================================================
 """
 
@@ -77,7 +78,15 @@ def session_params(url: HalUrl, settings: HalSettings) -> tuple[SessionParams, f
 
 
 def create_robot(url: HalUrl, settings: HalSettings) -> Hal:
-    """The simulated robot of ``url``: four devices and the arena over one world."""
+    """The simulated robot of ``url``: four devices and the arena over one world.
+
+    With ``link=pty`` the body is the real ``serial://`` backend talking to the emulated board
+    on a pty, which drives this world (:mod:`sim_hal.pty_robot`).
+    """
+    if "link" in url.params:  # before session_params(), which refuses unknown parameters
+        from sim_hal.pty_robot import create_pty_robot
+
+        return create_pty_robot(url, settings)  # checks link=pty, strips it, checks the rest
     params, noise = session_params(url, settings)
     session = SimSession(params, settings.clock)
     try:

@@ -70,6 +70,13 @@ def test_bad_urls_are_one_line_hal_errors(url: str, message: str) -> None:
         create_camera(url, HalSettings(clock=SimClock()))
 
 
+def test_link_pty_goes_to_the_emulated_board_and_refuses_simulated_time() -> None:
+    with pytest.raises(HalError, match="cannot run on simulated time"):
+        create_hal("sim://pbig?link=pty", HalSettings(clock=SimClock()))
+    with pytest.raises(HalError, match="link='usb'"):
+        create_hal("sim://pbig?link=usb", HalSettings(clock=RealClock()))
+
+
 def test_bad_settings_are_hal_errors() -> None:
     with pytest.raises(HalError, match="fps"):
         create_hal("sim://pbig", HalSettings(clock=SimClock(), camera_fps=0.0))
