@@ -38,7 +38,7 @@ from robotd._version import __version__
 from robotd.errors import TableError
 from robotd.persist.errors import CorruptTableError, IncompatibleTableError
 from robotd.persist.migrations import MIGRATIONS, Document, Migrations
-from robotd.persist.plain import check_depth, describe, key_path
+from robotd.persist.plain import check_plain, describe, key_path
 from robotd.persist.schema import check_learner_state, check_plan
 from robotd.persist.signature import DIGEST_BYTES, signature_digest
 
@@ -134,11 +134,18 @@ def encode(tables: TableSet, *, generation: int, created_s: float, saved_s: floa
         raise TableError(f"generation {generation} out of range")
     if not (math.isfinite(created_s) and math.isfinite(saved_s)):
         raise TableError("the created and saved times must be finite")
-    meta = _pack(_meta_of(tables), "meta")
-    body = _pack({"tables": tables.tables, "plan": tables.plan}, "tables")
-    # Re-read what was packed: it is what a loader will see (tuples as lists, numpy as plain).
-    _check_contents(_unpack(meta, "meta", "<tables being saved>"),
-                    _unpack(body, "body", "<tables being saved>"), "<tables being saved>")
+    meta_value = _meta_of(tables)
+    body_value = {"tables": tables.tables, "plan": tables.plan}
+    meta, body = _pack(meta_value, "meta"), _pack(body_value, "tables")
+    try:
+        # Exactly plain input packs to bytes that unpack to an equal value: checking the
+        # input is checking what a loader will see ...
+        _check_contents(meta_value, body_value, "<tables being saved>")
+    except CorruptTableError:
+        # ... otherwise (tuples, numpy values, or a real problem) check what was packed,
+        # which is what the loader sees, and report the problem in the loader's words.
+        _check_contents(_unpack(meta, "meta", "<tables being saved>"),
+                        _unpack(body, "body", "<tables being saved>"), "<tables being saved>")
     header = _header_bytes(generation=generation, created_s=created_s, saved_s=saved_s,
                            meta=meta, body=body, digest=signature_digest(tables.signature))
     data = header + meta + body
@@ -263,7 +270,7 @@ def _unpack(data: bytes, what: str, source: str) -> Any:
 
 def _check_contents(meta: Any, body: Any, source: str) -> None:
     for value, what in ((meta, "meta"), (body, "body")):
-        if not isinstance(value, dict):
+        if type(value) is not dict:
             raise CorruptTableError(f"{source}: the {what} must be a map, "
                                     f"not {type(value).__name__}")
     for key, kind in (("robot", str), ("signature", dict), ("learners", dict),
@@ -276,22 +283,24 @@ def _check_contents(meta: Any, body: Any, source: str) -> None:
     if not all(isinstance(item, dict) for item in meta["history"]):
         raise CorruptTableError(f"{source}: meta.history holds a value that is not a map")
     tables, plan = body.get("tables"), body.get("plan")
-    if not isinstance(tables, dict):
+    if type(tables) is not dict or not all(type(name) is str for name in tables):
         raise CorruptTableError(f"{source}: body.tables is missing or not a map")
     for name, state in tables.items():
         where = key_path(f"{source}: tables", name)
         check_learner_state(state, where)
-        _check_depths({k: v for k, v in state.items() if k not in ("q", "ltm")}, where)
+        if type(state) is not dict:
+            raise CorruptTableError(f"{where}: not exactly a map")
+        _check_plain({k: v for k, v in state.items() if k not in ("q", "ltm")}, where)
     check_plan(plan, f"{source}: plan")
-    _check_depths(plan, f"{source}: plan")
-    _check_depths(meta, f"{source}: meta")
-    _check_depths({k: v for k, v in body.items() if k not in ("tables", "plan")},
-                  f"{source}: body")
+    _check_plain(plan, f"{source}: plan")
+    _check_plain(meta, f"{source}: meta")
+    _check_plain({k: v for k, v in body.items() if k not in ("tables", "plan")},
+                 f"{source}: body")
 
 
-def _check_depths(value: Any, where: str) -> None:
+def _check_plain(value: Any, where: str) -> None:
     try:
-        check_depth(value, where)
+        check_plain(value, where)
     except ValueError as exc:
         raise CorruptTableError(str(exc)) from None
 

@@ -17,20 +17,32 @@ MAX_STATE_DEPTH = 32
 MAX_DEPTH = 64
 
 
-def check_depth(value: Any, where: str, limit: int = MAX_DEPTH) -> None:
-    """Raise ``ValueError`` naming ``where`` if containers nest deeper than ``limit``.
+_EXACT_SCALARS = frozenset({type(None), bool, int, float, str, bytes})
 
-    Iterative, and it visits containers only, so it is cheap for the small parts of a file
-    it is used on (the large Q and LTM lists are bounded by their own checks).
+
+def check_plain(value: Any, where: str, limit: int = MAX_DEPTH) -> None:
+    """Raise ``ValueError`` naming ``where`` unless ``value`` is exactly plain data.
+
+    Exactly: only the types msgpack decodes to (no tuples, subclasses or numpy values), maps
+    with ``str`` keys, nested at most ``limit`` deep.  Iterative; it is used on the small
+    parts of a file (the large Q and LTM lists have checks of their own).
     """
     stack: list[tuple[Any, int]] = [(value, 0)]
     while stack:
         item, depth = stack.pop()
+        kind = type(item)
+        if kind in _EXACT_SCALARS:
+            continue
         if depth > limit:
             raise ValueError(f"{where}: nested deeper than {limit} levels")
-        children = item.values() if type(item) is dict else item
-        stack.extend((child, depth + 1) for child in children
-                     if type(child) is list or type(child) is dict)
+        if kind is dict:
+            if not all(type(key) is str for key in item):
+                raise ValueError(f"{where}: a map key is not a string")
+            stack.extend((child, depth + 1) for child in item.values())
+        elif kind is list:
+            stack.extend((child, depth + 1) for child in item)
+        else:
+            raise ValueError(f"{where}: a value of type {kind.__name__} is not plain data")
 
 
 def key_path(prefix: str, key: object) -> str:

@@ -152,16 +152,20 @@ def iter_ltm(state: Mapping[str, Any], where: str) -> Iterator[LtmEdge]:
             problem = f"count {describe(count)} is not a non-negative integer"
         if problem is not None:
             raise CorruptTableError(f"{where}.ltm[{i}]: {problem}")
-        frozen_s, frozen_next = _fast_state(raw_s), _fast_state(raw_next)
-        if frozen_s is None or frozen_next is None:  # nested states, or no state at all
-            frozen_s = _state(raw_s, f"{where}.ltm[{i}]")
-            frozen_next = _state(raw_next, f"{where}.ltm[{i}]")
-        key = (frozen_s, action, frozen_next)
-        if key in seen:
+        # Inlined freeze() for the common flat states: this loop runs 10k times per save.
+        key = (tuple(raw_s) if type(raw_s) is list else raw_s, action,
+               tuple(raw_next) if type(raw_next) is list else raw_next)
+        try:
+            duplicate = key in seen
+        except TypeError:  # nested lists (or maps) inside a state: the general path
+            key = (_state(raw_s, f"{where}.ltm[{i}]"), action,
+                   _state(raw_next, f"{where}.ltm[{i}]"))
+            duplicate = key in seen
+        if duplicate:
             raise CorruptTableError(f"{where}.ltm[{i}]: edge "
                                     f"{describe([raw_s, action, raw_next])} appears twice")
         seen.add(key)
-        yield key[0], action, key[2], float(reliability), count
+        yield key[0], action, key[2], reliability, count
 
 
 def node_key(node: Mapping[str, Any], where: str) -> tuple[Hashable, Hashable]:

@@ -7,14 +7,14 @@ import zlib
 from typing import Any
 
 import msgpack
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from robotd.errors import TableError
-from robotd.persist import MAGIC, decode, encode, signature_digest
+from robotd.persist import MAGIC, TableSet, decode, encode, signature_digest
 from robotd.persist.format import _HEADER, HEADER_BYTES
 
-from .tables_helpers import SIGNATURE, make_tables
+from .tables_helpers import SIGNATURE, make_tables, plain
 
 VALID = encode(make_tables(n_states=3, n_edges=4), generation=1, created_s=0.0, saved_s=0.0)
 # Cheap examples (raw bytes) run many times; structured ones cost ~10 ms each to generate.
@@ -111,3 +111,43 @@ def test_intact_frames_with_learner_shaped_garbage(tables: Any) -> None:
                           zlib.crc32(meta_b), zlib.crc32(body_b),
                           signature_digest(SIGNATURE), 0)[:-4]
     _decode_or_table_error(header + struct.pack("<I", zlib.crc32(header)) + meta_b + body_b)
+
+
+# --- what encode accepts, decode accepts -------------------------------------------------------
+
+loose_scalars = (st.none() | st.booleans() | st.integers(-3, 2**64) | st.floats()
+                 | st.text(max_size=3) | st.binary(max_size=3))
+loose_values = st.recursive(
+    loose_scalars,
+    lambda children: st.lists(children, max_size=3) | st.tuples(children, children)
+    | st.dictionaries(st.text(max_size=3) | st.integers(0, 3), children, max_size=3),
+    max_leaves=8)
+loose_states = st.integers(0, 5) | st.text(max_size=2) | st.tuples(st.integers(0, 3),
+                                                                   st.integers(0, 3))
+loose_learners = st.fixed_dictionaries(
+    {"kind": st.just("spql"), "n_actions": st.just(2),
+     "q": st.lists(st.tuples(loose_states, st.lists(st.floats(allow_nan=False)
+                                                    | st.integers(0, 3),
+                                                    min_size=2, max_size=2),
+                             st.lists(st.integers(0, 3), min_size=2, max_size=2)),
+                   max_size=4),
+     "ltm": st.lists(st.tuples(loose_states, st.integers(0, 1), loose_states,
+                               st.floats(0, 1), st.integers(0, 5)), max_size=4)},
+    optional={"extra": loose_values, "goals": st.lists(loose_states, max_size=3)})
+
+
+@FAST
+@given(st.dictionaries(st.text(max_size=3), loose_learners, max_size=2), loose_values,
+       st.dictionaries(st.text(max_size=3), loose_values, max_size=2))
+def test_whatever_encode_accepts_decode_accepts(tables: Any, extra: Any, signature: Any) -> None:
+    table_set = TableSet(tables=tables, plan={"s": [{"pf": 1, "action_pattern": "a",
+                                                     "extra": extra}]},
+                         signature=signature)
+    try:
+        data = encode(table_set, generation=1, created_s=0.0, saved_s=0.0)
+    except TableError:
+        event("refused when encoding")
+        return
+    event("encoded")
+    loaded = decode(data, "fuzz.rbt")  # must not raise
+    assert loaded.tables.tables == plain(tables)
