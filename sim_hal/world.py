@@ -66,9 +66,12 @@ from sim_hal.layout import (
     heading_error_deg,
 )
 from sim_hal.lighting import Lighting, draw_lighting
+from sim_hal.options import RESET_OPTIONS
+from sim_hal.options import finite as _finite
+from sim_hal.options import option_battery as _option_battery
+from sim_hal.options import option_pose as _option_pose
+from sim_hal.options import option_start as _option_start
 from sim_hal.physics import Physics, PhysicsParams
-
-RESET_OPTIONS = frozenset({"start", "robot_pose", "box_pose", "battery"})
 
 
 @dataclass(frozen=True, slots=True)
@@ -409,38 +412,3 @@ class World:
 def _rect_dict(rect: Any) -> dict[str, float]:
     return {"x_min_m": rect.x_min, "y_min_m": rect.y_min, "x_max_m": rect.x_max,
             "y_max_m": rect.y_max}
-
-
-def _finite(value: float, name: str) -> float:
-    number = float(value)
-    if not math.isfinite(number):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return number
-
-
-def _option_start(value: Any) -> int:
-    allowed = (RANDOM_START, *sorted(START_POSES))
-    if isinstance(value, bool) or not isinstance(value, int) or value not in allowed:
-        raise SimInputError(f"reset option start={value!r} is not one of "
-                       f"{', '.join(map(str, allowed))} (0: random)")
-    return value
-
-
-def _option_battery(value: Any, current: float) -> float:
-    if value == "keep":
-        return current
-    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value <= 1:
-        raise SimInputError(f"reset option battery={value!r} is not a charge fraction in [0, 1] "
-                       "or 'keep'")
-    return float(value)
-
-
-def _option_pose(name: str, value: Any) -> tuple[float, float, float]:
-    try:
-        x_m, y_m, heading_deg = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise SimInputError(f"reset option {name}={value!r} is not (x_m, y_m, heading_deg)",
-                            ) from None
-    if not all(math.isfinite(v) for v in (x_m, y_m, heading_deg)):
-        raise SimInputError(f"reset option {name}={value!r} is not finite")
-    return x_m, y_m, math.radians(heading_deg)
