@@ -27,37 +27,15 @@ from robotd.clock import Clock, RealClock, SimClock
 from robotd.config import Config, load_config, with_overrides
 from robotd.errors import ConfigError, RobotdError
 from robotd.hal.bundle import Hal, Outcome
-from robotd.hal.camera_model import PinholeCamera
-from robotd.hal.registry import HalSettings, create_hal
-from robotd.hal.base import PanTiltLimits
-from robotd.odometry import OdometryIntegrator
+from robotd.hal.registry import create_hal, hal_settings
+from robotd.pipeline import Pipeline
 from robotd.sdnotify import Notifier
 from robotd.tickstats import TickStats
 
 if TYPE_CHECKING:
-    from robotd.asm.types import Brain, MotorCommand
+    from robotd.asm.types import Brain
 
 log = logging.getLogger(__name__)
-
-
-def hal_settings(config: Config, clock: Clock) -> HalSettings:
-    """The HAL's view of the configuration."""
-    pt = config.pantilt
-    return HalSettings(
-        clock=clock,
-        camera_width_px=config.camera.width_px,
-        camera_height_px=config.camera.height_px,
-        camera_fps=config.camera.fps,
-        camera_hfov_deg=config.camera.hfov_deg,
-        wheel_base_mm=config.robot.wheel_base_mm,
-        max_speed_mm_s=config.robot.max_speed_mm_s,
-        pantilt_limits=PanTiltLimits(pt.pan_min_deg, pt.pan_max_deg, pt.tilt_min_deg,
-                                     pt.tilt_max_deg),
-        battery_empty_v=config.power.empty_v,
-        battery_full_v=config.power.full_v,
-        seed=config.run.seed,
-        trace=config.hal.trace,
-    )
 
 
 class Daemon:
@@ -98,11 +76,8 @@ class Daemon:
         self.hal = create_hal(cfg.hal.url, hal_settings(cfg, self.clock),
                               camera_url=cfg.hal.camera_url or None)
         self.hal.open()
-        self.camera_model = PinholeCamera(self.hal.camera.width_px, self.hal.camera.height_px,
-                                          self.hal.camera.hfov_deg)
-        self.odometry = OdometryIntegrator(cfg.robot.wheel_base_mm)
-        self._setup_vision()
         self.brain = self._build_brain()
+        self.pipeline = Pipeline(cfg, self.hal, self.brain, self.stats)
         self._load_tables()
         self._setup_telemetry()
         self._write_endpoints(state_dir)
@@ -119,13 +94,6 @@ class Daemon:
         self.store.check_writable()
         self.autosaver = Autosaver(self.store, debounce_s=self.config.persist.debounce_s,
                                    max_interval_s=self.config.persist.max_interval_s)
-
-    def _setup_vision(self) -> None:
-        from robotd.vision import LogicalSensors, ObjectExtractor
-
-        self.extractor = ObjectExtractor(self.config.vision, self.camera_model)
-        self.sensors = LogicalSensors(self.config.filter, labels=tuple(self.config.vision.objects),
-                                      camera=self.camera_model)
 
     def _build_brain(self) -> Brain:
         from robotd.asm.factory import build_brain
@@ -248,70 +216,24 @@ class Daemon:
 
     def tick(self) -> None:
         """One pass of the loop; never blocks on a device, a socket or the disk."""
-        assert self.hal is not None and self.brain is not None
-        hal, stats = self.hal, self.stats
+        stats = self.stats
         stats.begin_tick()
         now_s = self.clock.monotonic()
-
-        frame = hal.camera.latest()
-        odo = hal.drive.odometry()
-        pan_deg, tilt_deg = hal.pantilt.angles()
-        power = hal.power.status()
-        stats.lap("camera")
-
-        detections: list[Any] | None = None
-        if frame is not None and frame.seq != self._last_frame_seq:
-            self._last_frame_seq = frame.seq
-            detections = self.extractor.detect(frame.image, pan_deg)
-        stats.lap("vision")
-
-        motion = self.odometry.step(odo)
-        self.sensors.predict(motion.forward_mm, motion.left_mm, motion.turn_deg)
-        if detections is not None:
-            self.sensors.update(detections, pan_deg)
-        stats.lap("filters")
-
-        obs = self._observation(now_s, detections, pan_deg, tilt_deg, power)
-        command = self.brain.step(obs) if not self.paused else None
-        stats.lap("asm")
-
-        self._episode_bookkeeping(now_s)
+        sensed = self.pipeline.sense_and_decide(now_s, paused=self.paused)
+        self._episode_bookkeeping(now_s, sensed.outcome)
         self._maybe_autosave(now_s)
         stats.lap("learn")
-
-        self._publish(now_s, detections, command)
+        self._publish(now_s, sensed.detections)
         self.control.poll()
         stats.lap("telemetry")
-
-        if command is not None:
-            hal.drive.set_wheel_speeds(command.left_mm_s, command.right_mm_s)
-            hal.pantilt.set_angles(command.pan_deg, command.tilt_deg)
-        stats.lap("hal_write")
+        self.pipeline.act(sensed.command)
         stats.end_tick()
         self.tick_count += 1
 
-    def _observation(self, now_s: float, detections: list[Any] | None, pan_deg: float,
-                     tilt_deg: float, power: Any) -> Observation:
-        from robotd.asm.types import Observation
-
-        assert self.hal is not None
-        visible = frozenset(d.label for d in detections) if detections else frozenset()
-        return Observation(
-            now_s=now_s,
-            states=self.sensors.states(),
-            bearings_deg=self.sensors.bearings_deg(),
-            visible=visible,
-            battery=self.hal.power.charge_fraction(power),
-            charging=power.charging,
-            pan_deg=pan_deg,
-            tilt_deg=tilt_deg,
-        )
-
-    def _episode_bookkeeping(self, now_s: float) -> None:
+    def _episode_bookkeeping(self, now_s: float, outcome: Outcome | None) -> None:
         arena = self.hal.arena if self.hal is not None else None
         if arena is None:
             return
-        outcome = arena.outcome()
         if outcome is None and now_s - self._episode_start_s >= self.config.run.episode_timeout_s:
             outcome = Outcome.TIMEOUT
         if outcome is None:
@@ -324,9 +246,7 @@ class Daemon:
         self.episode += 1
         self.hal.drive.stop()
         arena.reset()
-        self.brain.reset()
-        self.sensors.reset()
-        self.odometry.reset()
+        self.pipeline.reset_episode()
         self._episode_start_s = self.clock.monotonic()
         if self.brain.changes() != self._saved_changes:
             self._save_now(reason="episode", wait=False)
@@ -357,8 +277,7 @@ class Daemon:
 
     _pending_events: list[tuple[str, str]] = []
 
-    def _publish(self, now_s: float, detections: list[Any] | None,
-                 command: MotorCommand | None) -> None:
+    def _publish(self, now_s: float, detections: list[Any] | None) -> None:
         assert self.hal is not None and self.brain is not None
         tel = self.telemetry
         faults = self.hal.faults()
@@ -372,7 +291,7 @@ class Daemon:
         if tel.due("health", now_s):
             tel.publish("health", self.health())
         if tel.due("perception", now_s):
-            tel.publish("perception", self.sensors.telemetry(detections))
+            tel.publish("perception", self.pipeline.sensors.telemetry(detections))
         fields = self.brain.telemetry()
         for topic in ("asm", "learn"):
             if topic in fields and tel.due(topic, now_s):

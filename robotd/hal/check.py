@@ -270,7 +270,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     """``robotd hal check [--config F] [--hal URL] [--camera URL] [--json]``."""
     # The daemon module (and what it pulls in) only when the command runs.
     from robotd.config import load_config
-    from robotd.daemon import hal_settings
+    from robotd.hal.registry import hal_settings
 
     config = load_config(args.config)
     hal_url = args.hal or config.hal.url

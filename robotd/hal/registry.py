@@ -25,6 +25,7 @@ from robotd.hal.url import HalUrl
 
 if TYPE_CHECKING:
     from robotd.clock import Clock
+    from robotd.config import Config
     from robotd.hal.bundle import Hal
 
 
@@ -37,6 +38,8 @@ class HalSettings:
     camera_height_px: int = 240
     camera_fps: float = 15.0
     camera_hfov_deg: float = 60.0
+    camera_height_mm: float = 250.0  # lens above the floor
+    camera_tilt_deg: float = -20.0  # the head's resting tilt
     wheel_base_mm: float = 200.0
     max_speed_mm_s: float = 300.0
     pantilt_limits: PanTiltLimits = field(default_factory=PanTiltLimits)
@@ -44,6 +47,28 @@ class HalSettings:
     battery_full_v: float = 8.4
     seed: int | None = None
     trace: bool = False  # log every protocol frame (pyserial's spy://)
+
+
+def hal_settings(config: Config, clock: Clock) -> HalSettings:
+    """The HAL's view of a robot's configuration."""
+    pt = config.pantilt
+    return HalSettings(
+        clock=clock,
+        camera_width_px=config.camera.width_px,
+        camera_height_px=config.camera.height_px,
+        camera_fps=config.camera.fps,
+        camera_hfov_deg=config.camera.hfov_deg,
+        camera_height_mm=config.camera.height_mm,
+        camera_tilt_deg=config.camera.tilt_deg,
+        wheel_base_mm=config.robot.wheel_base_mm,
+        max_speed_mm_s=config.robot.max_speed_mm_s,
+        pantilt_limits=PanTiltLimits(pt.pan_min_deg, pt.pan_max_deg, pt.tilt_min_deg,
+                                     pt.tilt_max_deg),
+        battery_empty_v=config.power.empty_v,
+        battery_full_v=config.power.full_v,
+        seed=config.run.seed,
+        trace=config.hal.trace,
+    )
 
 
 RobotFactory = Callable[[HalUrl, HalSettings], "Hal"]

@@ -1,0 +1,113 @@
+"""One pass of perception and decision: HAL -> vision -> logical sensors -> brain -> HAL.
+
+The daemon and the experiments share this: the daemon adds sockets, saving and systemd
+around it; ``robotd experiment`` drives it on simulated time with the arena's episodes.
+Nothing here touches the disk or a socket, and nothing allocates per tick what it can
+allocate once (the extractor's buffers are made on the first frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from robotd.config import Config
+from robotd.hal.bundle import Hal, Outcome
+from robotd.hal.camera_model import PinholeCamera
+from robotd.odometry import OdometryIntegrator
+from robotd.tickstats import TickStats
+
+if TYPE_CHECKING:
+    from robotd.asm.types import Brain, MotorCommand, Observation
+    from robotd.vision import Detection
+
+
+@dataclass(frozen=True, slots=True)
+class Sensed:
+    """What one tick perceived and decided."""
+
+    observation: Observation
+    detections: list[Detection] | None  # None: no new frame this tick
+    command: MotorCommand | None  # None: paused
+    outcome: Outcome | None  # the arena's verdict (simulator only)
+
+
+class Pipeline:
+    """Perception and decision over an open HAL, for a brain."""
+
+    def __init__(self, config: Config, hal: Hal, brain: Brain,
+                 stats: TickStats | None = None) -> None:
+        from robotd.vision import LogicalSensors, ObjectExtractor
+
+        self.config = config
+        self.hal = hal
+        self.brain = brain
+        self.stats = stats or TickStats()
+        cam = hal.camera
+        self.camera_model = PinholeCamera(cam.width_px, cam.height_px, cam.hfov_deg)
+        self.extractor = ObjectExtractor(config.vision, self.camera_model,
+                                         camera_height_mm=config.camera.height_mm,
+                                         tilt_deg=config.camera.tilt_deg)
+        self.sensors = LogicalSensors(config.filter, labels=tuple(config.vision.objects),
+                                      camera=self.camera_model,
+                                      camera_height_mm=config.camera.height_mm,
+                                      tilt_deg=config.camera.tilt_deg,
+                                      head_forward_mm=config.vision.head_forward_mm)
+        self.odometry = OdometryIntegrator(config.robot.wheel_base_mm)
+        self._last_frame_seq = -1
+
+    def sense_and_decide(self, now_s: float, *, paused: bool = False) -> Sensed:
+        """Read the devices, perceive, and let the brain choose (unless paused)."""
+        from robotd.asm.types import Observation
+
+        hal, stats = self.hal, self.stats
+        frame = hal.camera.latest()
+        odo = hal.drive.odometry()
+        pan_deg, tilt_deg = hal.pantilt.angles()
+        power = hal.power.status()
+        stats.lap("camera")
+
+        detections: list[Detection] | None = None
+        if frame is not None and frame.seq != self._last_frame_seq:
+            self._last_frame_seq = frame.seq
+            detections = self.extractor.detect(frame.image, pan_deg, tilt_deg=tilt_deg)
+        stats.lap("vision")
+
+        motion = self.odometry.step(odo)
+        if not motion.is_still:
+            self.sensors.predict(motion.forward_mm, motion.left_mm, motion.turn_deg)
+        if detections is not None:
+            self.sensors.update(detections, pan_deg, tilt_deg=tilt_deg)
+        stats.lap("filters")
+
+        outcome = hal.arena.outcome() if hal.arena is not None else None
+        extra: dict[str, Any] = {}
+        if hal.arena is not None:
+            extra["box_in_goal"] = outcome is Outcome.SUCCESS
+        obs = Observation(
+            now_s=now_s,
+            states=self.sensors.states(),
+            bearings_deg=self.sensors.bearings_deg(),
+            visible=frozenset(d.label for d in detections) if detections else frozenset(),
+            battery=hal.power.charge_fraction(power),
+            charging=power.charging,
+            pan_deg=pan_deg,
+            tilt_deg=tilt_deg,
+            extra=extra,
+        )
+        command = None if paused else self.brain.step(obs)
+        stats.lap("asm")
+        return Sensed(obs, detections, command, outcome)
+
+    def act(self, command: MotorCommand | None) -> None:
+        """Send the command to the wheels and the head (nothing when paused)."""
+        if command is not None:
+            self.hal.drive.set_wheel_speeds(command.left_mm_s, command.right_mm_s)
+            self.hal.pantilt.set_angles(command.pan_deg, command.tilt_deg)
+        self.stats.lap("hal_write")
+
+    def reset_episode(self) -> None:
+        """A new episode: the objects may be anywhere, the pose starts again."""
+        self.sensors.reset()
+        self.odometry.reset()
+        self.brain.reset()
