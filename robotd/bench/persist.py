@@ -5,6 +5,7 @@ action patterns and the reactive plan, 3,000 Q rows of 8 actions, 10,000 LTM edg
 tree) and measures, side by side in one run (every repeat times every candidate in turn, so
 the machine's noise falls on all of them alike), medians over the repeats:
 
+* ``msgpack``: ``msgpack.packb`` of the body alone (the floor of any msgpack format);
 * ``encode``: the tables to bytes (msgpack, the write-time checks, CRCs);
 * ``save``: :meth:`TableStore.save` (encode, temp file, fsync, backup link, rename, fsync dir);
 * ``raw_durable``: the same bytes with the same fsync discipline (temp, fsync, rename, fsync
@@ -32,6 +33,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+import msgpack
 
 from robotd.clock import RealClock
 from robotd.persist import Autosaver, TableSet, TableStore, encode, read_file
@@ -183,6 +186,8 @@ def measure(tables: TableSet, *, repeats: int, ticks: int,
         data = encode(tables, generation=1, created_s=0.0, saved_s=0.0)
         raw_durable, raw_plain = root / "raw_durable.bin", root / "raw_plain.bin"
         times = _interleaved({
+            "msgpack": lambda: msgpack.packb({"tables": tables.tables, "plan": tables.plan},
+                                             use_bin_type=True),
             "encode": lambda: encode(tables, generation=1, created_s=0.0, saved_s=0.0),
             "save": lambda: store.save(tables),
             "raw_durable": lambda: publish(data, raw_durable),
@@ -218,7 +223,8 @@ def format_table(result: dict[str, Any]) -> str:
         f"{t['ltm_edges']} LTM edges -> {result['bytes']} bytes "
         f"({result['bytes_per_ltm_edge_and_q_row']:.0f} B per edge or row); "
         f"medians of {result['repeats']} in {result['directory']}",
-        f"  {'encode':<28}{ms['encode']:8.2f} ms",
+        f"  {'msgpack alone':<28}{ms['msgpack']:8.2f} ms",
+        f"  {'encode (msgpack + checks)':<28}{ms['encode']:8.2f} ms",
         f"  {'save (crash-safe)':<28}{ms['save']:8.2f} ms",
         f"  {'raw, same fsync discipline':<28}{ms['raw_durable']:8.2f} ms",
         f"  {'raw, plain write':<28}{ms['raw_plain']:8.2f} ms",

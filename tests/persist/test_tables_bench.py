@@ -21,7 +21,8 @@ def test_the_realistic_tables_are_what_the_bench_claims() -> None:
 def test_measure_and_format_table(tmp_path: Path) -> None:
     result = bench.measure(make_tables(), repeats=2, ticks=3, directory=str(tmp_path))
     assert result["bytes"] > 1000
-    assert set(result["ms"]) == {"encode", "save", "raw_durable", "raw_plain", "load"}
+    assert set(result["ms"]) == {"msgpack", "encode", "save", "raw_durable",
+                                 "raw_plain", "load"}
     assert result["ratio_save_to_raw_durable"] > 0
     text = bench.format_table(result)
     assert "save / raw with fsync" in text and "tick thread" in text
