@@ -34,6 +34,7 @@ import zmq
 from robotd.clock import Clock
 from robotd.config import TelemetryConfig
 from robotd.errors import RobotdError
+from robotd.telemetry_pack import make_packer
 from robotd.telemetry_schema import LEVELS, SCHEMA_VERSION, TOPICS, TelemetryStats
 from robotd.zmq_util import bind_socket
 
@@ -118,7 +119,7 @@ class TelemetryPublisher:
         self._sock: zmq.Socket[bytes] | None = None
         self._closed = False
         self._endpoint = ""
-        self._packer = msgpack.Packer(use_bin_type=True, default=_plain)
+        self._pack = make_packer(default=_plain)
         self._topic_frames: dict[str, bytes] = {topic: topic.encode() for topic in TOPICS}
         self._seq: dict[str, int] = dict.fromkeys(TOPICS, 0)
         self._last: dict[str, bytes] = {}
@@ -315,7 +316,7 @@ class TelemetryPublisher:
 
     def _send(self, sock: zmq.Socket[bytes], topic: str, payload: dict[str, Any]) -> bool:
         try:
-            data = self._packer.pack(payload)
+            data = self._pack(payload)
         except (TypeError, ValueError, OverflowError) as exc:
             self._encode_errors += 1
             if topic not in self._warned:  # once per topic: a bug, not a flood in the journal
