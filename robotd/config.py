@@ -245,15 +245,15 @@ class FilterConfig:
     """
 
     bearing_cell_deg: float = 5.0
-    range_cells: int = 12
+    range_cells: int = 20
     range_min_m: float = 0.1
-    range_max_m: float = 4.0
+    range_max_m: float = 3.5
     turn_noise: float = 0.06  # sigma of the odometry's turn error, fraction of the turn
     travel_noise: float = 0.06  # sigma of the travelled distance error, fraction of it
     drift_deg_per_m: float = 3.0  # sigma of the heading error per metre travelled
-    regrid_mm: float = 100.0  # re-sample the grid around the robot after this much travel
+    regrid_mm: float = 150.0  # re-sample the grid around the robot after this much travel
     detection_sigma_deg: float = 3.0
-    detection_range_sigma: float = 0.25  # relative (log-normal) error of a detection's distance
+    detection_range_sigma: float = 0.12  # relative (log-normal) error of a detection's distance
     detection_probability: float = 0.9  # P(detected | in view), for negative information
     outlier_probability: float = 0.02  # P(a detection is not where the object is)
     known_threshold: float = 0.5  # below this mass near the peak the object is "not known"

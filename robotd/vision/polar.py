@@ -105,9 +105,26 @@ class PolarBeliefs:
         self._bands = len(config.distance_band_edges_m) + 1
         self._cos_window = math.cos(math.radians(config.known_window_deg))
         self._cos_wide = math.cos(math.radians(min(1.5 * config.known_window_deg, 180.0)))
-        self._kappa = 1.0 / math.radians(config.detection_sigma_deg) ** 2  # von Mises ~ Gauss
-        self._range_k = 0.5 / config.detection_range_sigma ** 2
+        # The likelihood is evaluated at cell centres, so it is widened by a cell's own extent
+        # (a uniform cell of width c has variance c^2 / 12): a measurement sharper than the
+        # grid then still lands on the cells it falls in.
+        sigma_bearing = math.sqrt(math.radians(config.detection_sigma_deg) ** 2
+                                  + math.radians(self.cell_deg) ** 2 / 12.0)
+        sigma_range = math.sqrt(config.detection_range_sigma ** 2 + self._dlog ** 2 / 12.0)
+        self._kappa = 1.0 / sigma_bearing ** 2  # von Mises ~ Gaussian of that sigma
+        self._range_k = 0.5 / sigma_range ** 2
+        # A detection is genuine with its confidence c, and then an outlier with probability e:
+        # p(z | x) = c (1 - e) N(z; x) + (1 - c (1 - e)) U(z), U uniform over the measurement
+        # space (all bearings, the grid's log-range span).  Divided by N's peak density the
+        # Gaussian part peaks at c (1 - e) and the uniform part is (1 - c (1 - e)) times
+        # U / N_peak = sigma_bearing * sigma_log_range / span_log_range (2 pi cancels).
+        span = math.log(config.range_max_m / config.range_min_m)
+        self._uniform_ratio = sigma_bearing * sigma_range / span
         self.p: FloatArray = np.empty((count, self.cells))
+        self._features: FloatArray = np.empty((4 + self._bands, self.cells))
+        self._features[-1] = 1.0
+        self._directions = self._features[:2]  # (2, cells) views of the rows
+        self._log_r = self._features[2]
         self.reset()
 
     # --- state -----------------------------------------------------------------------------
@@ -214,34 +231,35 @@ class PolarBeliefs:
     def _frame(self) -> None:
         """Each cell's direction and log-range in the current robot frame (cached).
 
-        Kept as the columns of ``_features`` (cos, sin, log-range, one column per distance
-        band, ones), so that a belief times it sums everything the readouts need, and
+        Kept as the rows of ``_features`` (cos, sin, log-range, one row per distance band,
+        ones), so that a belief times its transpose sums everything the readouts need, and
         directions as (cos, sin) pairs so that angle differences need no float modulo.
         """
         if self._frame_valid:
             return
         theta = math.radians(self._theta_deg)
         cos_t, sin_t = math.cos(theta), math.sin(theta)
-        features = np.empty((self.cells, 4 + self._bands))
+        features = self._features
+        cos, sin, log_r = features[0], features[1], features[2]
         if self._tx_m == 0.0 and self._ty_m == 0.0:
-            cos_row = self._cos_b * cos_t + self._sin_b * sin_t
-            sin_row = self._sin_b * cos_t - self._cos_b * sin_t
-            features[:, 0].reshape(self.rings, self.sectors)[:] = cos_row
-            features[:, 1].reshape(self.rings, self.sectors)[:] = sin_row
-            features[:, 2] = self._log_rings
+            cos.reshape(self.rings, self.sectors)[:] = self._cos_b * cos_t + self._sin_b * sin_t
+            sin.reshape(self.rings, self.sectors)[:] = self._sin_b * cos_t - self._cos_b * sin_t
+            log_r[:] = self._log_rings
         else:
             x = self._gx - self._tx_m
             y = self._gy - self._ty_m
-            r = np.maximum(np.hypot(x, y), 1e-6)
-            features[:, 0] = (x * cos_t + y * sin_t) / r
-            features[:, 1] = (y * cos_t - x * sin_t) / r
-            features[:, 2] = np.log(r)
-        band = np.searchsorted(self._band_edges_log, features[:, 2], side="right")
-        features[:, 3:3 + self._bands] = band[:, None] == np.arange(self._bands)[None, :]
-        features[:, -1] = 1.0
-        self._features = features
-        self._directions = np.ascontiguousarray(features[:, :2].T)  # (2, cells)
-        self._log_r = np.ascontiguousarray(features[:, 2])
+            r2 = np.maximum(x * x + y * y, 1e-12)
+            inv_r = 1.0 / np.sqrt(r2)
+            np.multiply(x * cos_t + y * sin_t, inv_r, out=cos)
+            np.multiply(y * cos_t - x * sin_t, inv_r, out=sin)
+            np.log(r2, out=log_r)
+            log_r *= 0.5
+        # Distance band rows: 1 where the cell's range is in the band.
+        at_least = log_r[None, :] >= self._band_edges_log[:, None]  # (edges, cells)
+        bands = features[3:3 + self._bands]
+        bands[0] = 1.0
+        bands[1:] = at_least
+        bands[:-1] -= at_least
         self._frame_valid = True
 
     def cell_bearings_deg(self) -> FloatArray:
@@ -253,7 +271,7 @@ class PolarBeliefs:
     def cell_log_ranges(self) -> FloatArray:
         """Each cell's log(range / m) in the current robot frame (cells,)."""
         self._frame()
-        return self._log_r
+        return np.asarray(self._log_r, dtype=np.float64)
 
     # --- measurement -------------------------------------------------------------------------
 
@@ -267,9 +285,10 @@ class PolarBeliefs:
         self._frame()
         factor: FloatArray | None = None
         if any(m is not None for m in measurements):
-            # All objects at once with per-object coefficients: L = (1 - w) + w * G, where G is
-            # a von Mises (a Gaussian of sigma_deg near its peak) in bearing times a Gaussian in
-            # log-range; w = 0 for objects without a detection (their rows are replaced below).
+            # All objects at once with per-object coefficients: L = floor + w * G, where G is a
+            # von Mises (a Gaussian of sigma_deg near its peak) in bearing times a Gaussian in
+            # log-range, scaled to peak 1; w = 0 for objects without a detection (their rows
+            # are replaced below).  The floor is the outlier and confidence mixture (__init__).
             units, logs, weights = [], [], []
             for m in measurements:
                 if m is None:
@@ -286,7 +305,7 @@ class PolarBeliefs:
             z -= self._range_k * (self._log_r[None, :] - np.array(logs)[:, None]) ** 2
             factor = np.exp(z)
             factor *= w
-            factor += 1.0 - w
+            factor += self._uniform_ratio * (1.0 - w)
         unseen = [k for k, m in enumerate(measurements) if m is None]
         if unseen:
             negative = 1.0 - cfg.detection_probability * self._visibility(
@@ -359,10 +378,10 @@ class PolarBeliefs:
         peak = np.argmax(polar.sum(axis=1) @ self._box, axis=1)
         rough = np.radians((peak - self._zero_sector) * self.cell_deg - self._theta_deg)
         units = np.stack([np.cos(rough), np.sin(rough)], axis=1)
-        sums = (self.p * (units @ self._directions >= self._cos_wide)) @ self._features
+        sums = (self.p * (units @ self._directions >= self._cos_wide)) @ self._features.T
         best = np.arctan2(sums[:, 1], sums[:, 0])
         units = np.stack([np.cos(best), np.sin(best)], axis=1)
-        sums = (self.p * (units @ self._directions >= self._cos_window)) @ self._features
+        sums = (self.p * (units @ self._directions >= self._cos_window)) @ self._features.T
         total = np.maximum(sums[:, -1], 1e-300)
         log_r = sums[:, 2] / total
         bands = sums[:, 3:3 + self._bands] / total[:, None]

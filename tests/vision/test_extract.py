@@ -107,9 +107,9 @@ def test_labelling_the_bounding_box_equals_labelling_the_frame() -> None:
         for _ in range(int(rng.integers(1, 6))):
             x, y = int(rng.integers(0, 300)), int(rng.integers(0, 220))
             cv2.circle(mask, (x, y), int(rng.integers(2, 25)), 255, -1)
-        count, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        _, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
         best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-        blob = ex._largest_blob(mask, 1)  # noqa: SLF001 - the equivalence is the point
+        blob = ex._largest_blob(mask, 1)  # the private step: its equivalence is the point
         assert blob is not None
         assert blob.area_px == stats[best, cv2.CC_STAT_AREA]
         assert blob.bbox_px == tuple(int(v) for v in stats[best, :4])
