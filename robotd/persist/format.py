@@ -24,11 +24,13 @@ lengths against the file size before anything is sliced, checksums before msgpac
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import os
 import struct
 import zlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -130,6 +132,11 @@ def _meta_of(tables: TableSet) -> dict[str, Any]:
 
 def encode(tables: TableSet, *, generation: int, created_s: float, saved_s: float) -> bytes:
     """The bytes of a file holding ``tables`` (checked exactly as :func:`decode` checks)."""
+    with _collector_paused():
+        return _encode(tables, generation=generation, created_s=created_s, saved_s=saved_s)
+
+
+def _encode(tables: TableSet, *, generation: int, created_s: float, saved_s: float) -> bytes:
     if not 0 <= generation < 2**64:
         raise TableError(f"generation {generation} out of range")
     if not (math.isfinite(created_s) and math.isfinite(saved_s)):
@@ -305,11 +312,33 @@ def _check_plain(value: Any, where: str) -> None:
         raise CorruptTableError(str(exc)) from None
 
 
+@contextlib.contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Pause the cyclic garbage collector while many objects are made and none freed.
+
+    Unpacking a table makes ~10^5 lists; every 700 of them the collector would scan the
+    young ones, and the older generations ever more often: it is 40 % of a load (msgpack's
+    documentation recommends the same).  Only the collector's scheduling changes.
+    """
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
 def decode(data: bytes, source: str, migrations: Migrations = MIGRATIONS) -> TableFile:
     """Decode a whole file; ``source`` (usually the path) starts every error message.
 
     Raises :class:`~robotd.errors.TableError` (never anything else) for any input.
     """
+    with _collector_paused():
+        return _decode(data, source, migrations)
+
+
+def _decode(data: bytes, source: str, migrations: Migrations) -> TableFile:
     header = read_header(data, source, migrations)
     meta_end = header.header_bytes + header.meta_bytes
     meta = _unpack(data[header.header_bytes: meta_end], "meta", source)
