@@ -311,3 +311,21 @@ def test_registering_migrations_is_checked() -> None:
         registry.register(from_version=2)
     with pytest.raises(ValueError):
         Migrations(current_version=0)
+
+
+def test_the_garbage_collector_is_left_as_it_was() -> None:
+    import gc
+
+    data = _encode()
+    assert gc.isenabled()
+    decode(data, "t.rbt")
+    with pytest.raises(CorruptTableError):
+        decode(data[:-1], "t.rbt")
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        decode(data, "t.rbt")
+        _encode()
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
