@@ -252,6 +252,11 @@ class FilterConfig:
     travel_noise: float = 0.06  # sigma of the travelled distance error, fraction of it
     drift_deg_per_m: float = 3.0  # sigma of the heading error per metre travelled
     regrid_mm: float = 150.0  # re-sample the grid around the robot after this much travel
+    # Per frame, the object may move unseen by odometry (pushed, the robot bumped) and the
+    # detections' errors are correlated from frame to frame: without this spread, a long
+    # look at a still object would make the belief far sharper than the detections are.
+    process_noise_deg: float = 1.0
+    process_noise_range: float = 0.03  # the same, relative, for the distance
     detection_sigma_deg: float = 3.0
     detection_range_sigma: float = 0.12  # relative (log-normal) error of a detection's distance
     detection_probability: float = 0.9  # P(detected | in view), for negative information
@@ -276,6 +281,10 @@ class FilterConfig:
                "must be in [0, 90]")
         _check(1 <= self.regrid_mm <= 10000, "regrid_mm", self.regrid_mm,
                "must be in [1, 10000]")
+        _check(0 <= self.process_noise_deg <= 30, "process_noise_deg", self.process_noise_deg,
+               "must be in [0, 30]")
+        _check(0 <= self.process_noise_range <= 1, "process_noise_range",
+               self.process_noise_range, "must be in [0, 1]")
         _check(0 < self.detection_sigma_deg <= 90, "detection_sigma_deg",
                self.detection_sigma_deg, "must be in (0, 90]")
         _check(0 < self.detection_range_sigma <= 5, "detection_range_sigma",

@@ -40,8 +40,9 @@ from robotd.vision.geometry import HeadGeometry
 # How many of the largest raw components are tried when opening shrinks the first below the
 # minimum area (a cloud of speckle that happened to touch): beyond three it is noise anyway.
 _CANDIDATES = 3
-# Blobs cut by the left or right border have their centroid pulled towards the image centre.
-_BORDER_CONFIDENCE = 0.5
+# Blobs cut by the left or right border have their centroid pulled towards the image centre:
+# a far less precise bearing (the filter widens its sigma by 1 / sqrt(confidence)).
+_BORDER_CONFIDENCE = 0.1
 
 
 @dataclass(frozen=True, slots=True)

@@ -105,21 +105,22 @@ class PolarBeliefs:
         self._bands = len(config.distance_band_edges_m) + 1
         self._cos_window = math.cos(math.radians(config.known_window_deg))
         self._cos_wide = math.cos(math.radians(min(1.5 * config.known_window_deg, 180.0)))
-        # The likelihood is evaluated at cell centres, so it is widened by a cell's own extent
-        # (a uniform cell of width c has variance c^2 / 12): a measurement sharper than the
-        # grid then still lands on the cells it falls in.
-        sigma_bearing = math.sqrt(math.radians(config.detection_sigma_deg) ** 2
-                                  + math.radians(self.cell_deg) ** 2 / 12.0)
-        sigma_range = math.sqrt(config.detection_range_sigma ** 2 + self._dlog ** 2 / 12.0)
-        self._kappa = 1.0 / sigma_bearing ** 2  # von Mises ~ Gaussian of that sigma
-        self._range_k = 0.5 / sigma_range ** 2
-        # A detection is genuine with its confidence c, and then an outlier with probability e:
-        # p(z | x) = c (1 - e) N(z; x) + (1 - c (1 - e)) U(z), U uniform over the measurement
-        # space (all bearings, the grid's log-range span).  Divided by N's peak density the
-        # Gaussian part peaks at c (1 - e) and the uniform part is (1 - c (1 - e)) times
-        # U / N_peak = sigma_bearing * sigma_log_range / span_log_range (2 pi cancels).
-        span = math.log(config.range_max_m / config.range_min_m)
-        self._uniform_ratio = sigma_bearing * sigma_range / span
+        # Measurement model, per detection of confidence c (see update): a Gaussian in
+        # bearing and log-range whose variances are the configured ones over c (a small or
+        # border-cut blob is a less precise measurement), widened by a cell's own extent (a
+        # uniform cell of width w has variance w^2 / 12: the likelihood is evaluated at cell
+        # centres, and a measurement sharper than the grid must still land on its cells),
+        # mixed with an outlier: p(z | x) = (1 - e) N(z; x) + e U(z), U uniform over the
+        # measurement space (all bearings, the grid's log-range span).
+        self._var_bearing = math.radians(config.detection_sigma_deg) ** 2
+        self._var_bearing_cell = math.radians(self.cell_deg) ** 2 / 12.0
+        self._var_range = config.detection_range_sigma ** 2
+        self._var_range_cell = self._dlog ** 2 / 12.0
+        self._log_span = math.log(config.range_max_m / config.range_min_m)
+        # Process noise per frame as a three-tap blur: a share a of the mass to each
+        # neighbour adds 2a cells^2 of variance (a <= 0.25 keeps the taps positive).
+        self._spread_sector = min((config.process_noise_deg / self.cell_deg) ** 2 / 2.0, 0.25)
+        self._spread_ring = min((config.process_noise_range / self._dlog) ** 2 / 2.0, 0.25)
         self.p: FloatArray = np.empty((count, self.cells))
         self._features: FloatArray = np.empty((4 + self._bands, self.cells))
         self._features[-1] = 1.0
@@ -283,29 +284,40 @@ class PolarBeliefs:
             raise ValueError(f"need {self.count} measurements, got {len(measurements)}")
         cfg = self.config
         self._frame()
+        self._process_noise()
         factor: FloatArray | None = None
         if any(m is not None for m in measurements):
-            # All objects at once with per-object coefficients: L = floor + w * G, where G is a
-            # von Mises (a Gaussian of sigma_deg near its peak) in bearing times a Gaussian in
-            # log-range, scaled to peak 1; w = 0 for objects without a detection (their rows
-            # are replaced below).  The floor is the outlier and confidence mixture (__init__).
-            units, logs, weights = [], [], []
+            # All objects at once with per-object coefficients: L = w G + floor, G the
+            # measurement's Gaussian scaled to peak 1 (see __init__); objects without a
+            # detection get w = 0, floor = 1 here and their rows are replaced below.
+            units, logs, kappas, range_ks, floors, weights = [], [], [], [], [], []
+            outlier = cfg.outlier_probability
             for m in measurements:
                 if m is None:
                     units.append((1.0, 0.0))
                     logs.append(0.0)
+                    kappas.append(0.0)
+                    range_ks.append(0.0)
+                    floors.append(1.0)
                     weights.append(0.0)
                     continue
+                c = min(max(m.confidence, 1e-3), 1.0)
+                var_b = self._var_bearing / c + self._var_bearing_cell
+                var_r = self._var_range / c + self._var_range_cell
                 angle = math.radians(m.bearing_deg)
                 units.append((math.cos(angle), math.sin(angle)))
                 logs.append(math.log(max(m.distance_m, 1e-3)))
-                weights.append((1.0 - cfg.outlier_probability) * min(max(m.confidence, 0.0), 1.0))
-            w = np.array(weights)[:, None]
-            z = (np.array(units) @ self._directions - 1.0) * self._kappa
-            z -= self._range_k * (self._log_r[None, :] - np.array(logs)[:, None]) ** 2
+                kappas.append(1.0 / var_b)  # von Mises ~ Gaussian of that variance
+                range_ks.append(0.5 / var_r)
+                # Divided by N's peak density 1 / (2 pi sigma_b sigma_r), U is this ratio.
+                floors.append(outlier * math.sqrt(var_b * var_r) / self._log_span)
+                weights.append(1.0 - outlier)
+            z = (np.array(units) @ self._directions - 1.0) * np.array(kappas)[:, None]
+            z -= np.array(range_ks)[:, None] * (
+                self._log_r[None, :] - np.array(logs)[:, None]) ** 2
             factor = np.exp(z)
-            factor *= w
-            factor += self._uniform_ratio * (1.0 - w)
+            factor *= np.array(weights)[:, None]
+            factor += np.array(floors)[:, None]
         unseen = [k for k, m in enumerate(measurements) if m is None]
         if unseen:
             negative = 1.0 - cfg.detection_probability * self._visibility(
@@ -320,6 +332,25 @@ class PolarBeliefs:
         self.p /= total
         self.p += _UNIFORM_MIX / self.cells
         self._readout = None
+
+    def _process_noise(self) -> None:
+        """Spread every belief a little along the sectors (circular) and across the rings."""
+        polar = self.p.reshape(self.count, self.rings, self.sectors)
+        a = self._spread_sector
+        if a > 0.0:
+            keep = polar * (1.0 - 2.0 * a)
+            keep += a * np.roll(polar, 1, axis=2)
+            keep += a * np.roll(polar, -1, axis=2)
+            polar = keep
+        b = self._spread_ring
+        if b > 0.0:
+            moved = polar * b
+            polar = polar - 2.0 * moved
+            polar[:, 1:] += moved[:, :-1]
+            polar[:, :-1] += moved[:, 1:]
+            polar[:, 0] += moved[:, 0]  # what would leave the grid stays at its edge
+            polar[:, -1] += moved[:, -1]
+        self.p = polar.reshape(self.count, self.cells)
 
     def _visibility(self, centre_deg: float, hfov_deg: float, nearest_m: float | None,
                     forward_m: float) -> FloatArray:

@@ -146,7 +146,7 @@ def test_confidence_is_lower_at_the_border_and_for_small_blobs() -> None:
     cv2.rectangle(image, (150, 100), (155, 104), hsv_colour(3), -1)
     small = ex.detect(image)[0].confidence
     assert inside > 0.99
-    assert border == pytest.approx(inside / 2, rel=0.01)
+    assert border == pytest.approx(inside * 0.1, rel=0.01)
     assert small < 0.8
 
 
