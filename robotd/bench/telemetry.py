@@ -75,7 +75,7 @@ def _start_reader(endpoint: str) -> subprocess.Popen[str]:
     assert reader.stdout is not None
     if reader.stdout.readline().strip() != "ready":
         reader.kill()
-        reader.wait()
+        reader.communicate()
         raise RuntimeError("the reading subscriber did not start")
     return reader
 
@@ -116,7 +116,7 @@ def _run_ticks(scenario: str, ticks: int, context: zmq.Context[Any],
             sub.close()
         if reader is not None:
             reader.kill()
-            reader.wait()
+            reader.communicate()  # reaps it and closes its pipe
         control.close()
         publisher.close()
     ordered = sorted(times_s)
