@@ -29,7 +29,6 @@ from typing import TYPE_CHECKING, Any, cast
 import msgpack
 import zmq
 
-from robotd.config import ControlConfig
 from robotd.control_client import ControlClient, ControlError, request
 from robotd.curve import (
     ZAP_DOMAIN,
@@ -41,7 +40,8 @@ from robotd.curve import (
 from robotd.errors import RobotdError
 from robotd.zmq_util import bind_socket, check_endpoint, is_loopback
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # annotations only: the config module is not light
+    from robotd.config import ControlConfig
     from robotd.telemetry import TelemetryPublisher
 
 __all__ = ["BUILTIN_COMMANDS", "ControlClient", "ControlError", "ControlServer", "Handler",

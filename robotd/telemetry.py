@@ -26,17 +26,19 @@ import collections
 import enum
 import logging
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import msgpack
 import zmq
 
-from robotd.clock import Clock
-from robotd.config import TelemetryConfig
 from robotd.errors import RobotdError
 from robotd.telemetry_pack import make_packer
 from robotd.telemetry_schema import LEVELS, SCHEMA_VERSION, TOPICS, TelemetryStats
 from robotd.zmq_util import bind_socket
+
+if TYPE_CHECKING:  # annotations only: ``robotd watch`` imports this module, and fast
+    from robotd.clock import Clock
+    from robotd.config import TelemetryConfig
 
 log = logging.getLogger(__name__)
 
