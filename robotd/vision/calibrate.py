@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from robotd.errors import UsageError, VisionInputError
 
-_MIN_SAT = 50  # below this saturation a pixel's hue is mostly noise
+_MIN_SAT = 100  # below this a pixel is greyish: tinted walls and floors under warm light
 _HUE_CLUSTER = 25  # hue units (of 180) around the peak that count as the object
 _HUE_MARGIN = 4
 _MIN_PIXELS = 20
@@ -38,7 +38,7 @@ class Suggestion:
     val_max: int
     pixels: int  # object pixels found in the ROI
     coverage: float  # share of the ROI's object pixels inside the range
-    outside_pixels: int  # pixels outside the ROI inside the range
+    outside_pixels: int  # pixels in range in blobs that do not reach into the ROI
     outside_blob_px: int  # the largest blob of those
 
     def ranges(self) -> dict[str, int]:
@@ -105,7 +105,7 @@ def suggest(image_bgr: npt.NDArray[np.uint8], roi: tuple[int, int, int, int]) ->
     lo = int(np.floor(np.percentile(rel, 1))) - _HUE_MARGIN
     hi = int(np.ceil(np.percentile(rel, 99))) + _HUE_MARGIN
     hue_min, hue_max = (peak + lo) % 180, (peak + hi) % 180
-    sat_min = max(int(np.percentile(members[:, 1], 1) * 0.8), _MIN_SAT)
+    sat_min = max(int(np.percentile(members[:, 1], 1) * 0.8), _MIN_SAT * 4 // 5)
     val_min = max(int(np.percentile(members[:, 2], 1) * 0.7), 20)
     suggestion = _evaluate(hsv, roi, (hue_min, hue_max, sat_min, val_min), members)
     return suggestion
@@ -123,13 +123,14 @@ def _evaluate(hsv: npt.NDArray[np.uint8], roi: tuple[int, int, int, int],
     in_hue = ((hue >= hue_min) & (hue <= hue_max) if hue_min <= hue_max
               else (hue >= hue_min) | (hue <= hue_max))
     inside = in_hue & (members[:, 1] >= sat_min) & (members[:, 2] >= val_min)
+    # What else would be taken for the object: the blobs in range that do not reach into
+    # the ROI (those that do are the object itself, also where it extends beyond the ROI).
     x, y, w, h = roi
-    mask[y:y + h, x:x + w] = 0
-    outside = int(cv2.countNonZero(mask))
-    largest = 0
-    if outside:
-        count, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        if count > 1:
-            largest = int(stats[1:, cv2.CC_STAT_AREA].max())
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    ours = np.unique(labels[y:y + h, x:x + w])
+    others = np.setdiff1d(np.arange(1, count), ours)
+    areas = stats[others, cv2.CC_STAT_AREA] if others.size else np.zeros(0, np.int32)
+    outside = int(areas.sum())
+    largest = int(areas.max()) if areas.size else 0
     return Suggestion(hue_min, hue_max, sat_min, 255, val_min, 255, len(members),
                       float(inside.mean()), outside, largest)
