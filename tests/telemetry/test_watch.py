@@ -291,3 +291,21 @@ def test_json_mapping_and_the_fleet_table():
     assert rows["r2"][1] == "5.5s STALE" and rows["r2"][-1].startswith("fault: camera")
     screen = view.render(now_s=10.5, width=60)
     assert all(len(line) <= 60 for line in screen.splitlines())
+
+
+def test_ctrl_c_ends_watch_cleanly(publisher, clock):
+    proc = robotd("watch", publisher.endpoint)
+    try:
+        start = time.monotonic()
+        while time.monotonic() - start < 1.0:  # it is running and receiving
+            clock.advance(0.1)
+            publisher.publish("asm", example_fields("asm"))
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=PROCESS_TIMEOUT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0, err
+    assert err == "" and " asm task push_box" in out
