@@ -1,13 +1,14 @@
 """The tick loop: HAL -> vision -> logical sensors -> ASM -> HAL, telemetry, saving, systemd.
 
 One :class:`Daemon` per process.  Its lifecycle follows the devices' (py_trees' Behaviour):
-``__init__`` only stores the configuration; :meth:`Daemon.setup` opens the devices, sockets and
-tables; :meth:`Daemon.tick` is one quick, non-blocking pass of the loop; :meth:`Daemon.run`
+``__init__`` only stores the configuration; :meth:`Daemon.setup` opens the tables, sockets and
+devices; :meth:`Daemon.tick` is one quick, non-blocking pass of the loop; :meth:`Daemon.run`
 ticks at the configured rate on the injected clock (real time, or simulated time for
 ``--fast``) until asked to stop; :meth:`Daemon.close` stops the wheels, saves and releases
-everything (idempotent).
+everything (idempotent, and safe after a setup that failed half-way).
 
 Signals only set flags, read once per tick: SIGTERM/SIGINT stop, SIGHUP reloads the config.
+Saving happens on the autosaver's thread; the tick only hands it a plain-data snapshot.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import os
 import signal
 import time
 from collections.abc import Callable
+from concurrent.futures import Future
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any
@@ -26,16 +28,23 @@ from typing import TYPE_CHECKING, Any
 from robotd.clock import Clock, RealClock, SimClock
 from robotd.config import Config, load_config, with_overrides
 from robotd.errors import ConfigError, RobotdError
+from robotd.hal.base import PowerStatus
 from robotd.hal.bundle import Hal, Outcome
 from robotd.hal.registry import create_hal, hal_settings
-from robotd.pipeline import Pipeline
 from robotd.sdnotify import Notifier
 from robotd.tickstats import TickStats
 
 if TYPE_CHECKING:
-    from robotd.asm.types import Brain
+    from robotd.asm.brain import AsmBrain
+    from robotd.control import ControlServer
+    from robotd.persist import Autosaver, SaveResult, TableSet, TableStore
+    from robotd.pipeline import Pipeline
+    from robotd.telemetry import TelemetryPublisher
 
 log = logging.getLogger(__name__)
+
+STATUS_INTERVAL_S = 2.0  # how often STATUS= goes to systemd
+SHUTDOWN_SAVE_TIMEOUT_S = 1.5  # SIGTERM must exit within 2 s, tables saved
 
 
 class Daemon:
@@ -58,71 +67,78 @@ class Daemon:
         self._stop_requested = False
         self._reload_requested = False
         self._closed = False
-        self._is_setup = False
-        self._last_frame_seq = -1
+        self._ready = False
+        self._rate_hz = 0.0
         self._last_watchdog_s = float("-inf")
         self._last_status_s = float("-inf")
         self._faults: dict[str, str] = {}
+        self._saved_changes = 0
+        self._saves: list[tuple[str, Future[SaveResult]]] = []
+        self._cpu = _CpuMeter()
+        self._started_mono = time.monotonic()
+        self._last_power: PowerStatus | None = None
         self.hal: Hal | None = None
-        self.brain: Brain | None = None
+        self.brain: AsmBrain | None = None
+        self.pipeline: Pipeline | None = None
+        self.store: TableStore | None = None
+        self.autosaver: Autosaver | None = None
+        self.telemetry: TelemetryPublisher | None = None
+        self.control: ControlServer | None = None
 
     # --- lifecycle ----------------------------------------------------------------------------
 
     def setup(self) -> None:
-        """Open the tables, the devices and the sockets; READY=1 once the HAL is up."""
+        """Open the tables, the sockets and the devices; READY=1 once the HAL is up."""
+        from robotd.asm.brain import AsmBrain
+        from robotd.control import ControlServer
+        from robotd.persist import Autosaver, TableStore
+        from robotd.pipeline import Pipeline
+        from robotd.telemetry import TelemetryPublisher
+
         cfg = self.config
         state_dir = Path(cfg.persist.state_dir)
-        self._setup_store(state_dir)
-        self.hal = create_hal(cfg.hal.url, hal_settings(cfg, self.clock),
-                              camera_url=cfg.hal.camera_url or None)
-        self.hal.open()
-        self.brain = self._build_brain()
-        self.pipeline = Pipeline(cfg, self.hal, self.brain, self.stats)
-        self._load_tables()
-        self._setup_telemetry()
-        self._write_endpoints(state_dir)
-        self._episode_start_s = self.clock.monotonic()
-        self._is_setup = True
-        self.notifier.ready(self._status_line())
-        log.info("robotd %s up: robot %s, hal %s, mode %s", self._version(), self.robot_id,
-                 cfg.hal.url, self.brain.mode)
-
-    def _setup_store(self, state_dir: Path) -> None:
-        from robotd.persist import Autosaver, TableStore
-
-        self.store = TableStore(state_dir, robot_id=self.robot_id, on_event=self._on_store_event)
+        self.store = TableStore(state_dir, robot_id=self.robot_id, on_event=self._table_event)
         self.store.check_writable()
-        self.autosaver = Autosaver(self.store, debounce_s=self.config.persist.debounce_s,
-                                   max_interval_s=self.config.persist.max_interval_s)
-
-    def _build_brain(self) -> Brain:
-        from robotd.asm.factory import build_brain
-
-        return build_brain(self.config, mode=self.config.run.mode)
-
-    def _load_tables(self) -> None:
-        assert self.brain is not None
-        snapshot = self.store.load(expected_signature=self.brain.signature())
-        if snapshot is not None:
-            self.brain.load_state_dict(snapshot.body)
-            log.info("loaded tables from %s (saved %s)", snapshot.path, snapshot.saved_iso)
-        self._saved_changes = self.brain.changes()
-
-    def _setup_telemetry(self) -> None:
-        from robotd.control import ControlServer
-        from robotd.telemetry import Telemetry
-
-        self.telemetry = Telemetry(self.config.telemetry, robot_id=self.robot_id,
-                                   clock=self.clock)
+        self.store.lock()
+        self.telemetry = TelemetryPublisher(cfg.telemetry, robot_id=self.robot_id,
+                                            clock=self.clock)
         self.telemetry.open()
-        self.control = ControlServer(self.config.control,
-                                     state_dir=Path(self.config.persist.state_dir))
+        self.control = ControlServer(cfg.control, state_dir=state_dir, telemetry=self.telemetry)
         for name, handler in self._control_handlers().items():
             self.control.register(name, handler)
         self.control.open()
+        self.hal = create_hal(cfg.hal.url, hal_settings(cfg, self.clock),
+                              camera_url=cfg.hal.camera_url or None)
+        self.hal.open()
+        self.brain = AsmBrain(cfg, mode=cfg.run.mode)
+        self.brain.set_episodic(self.hal.arena is not None)
+        self.pipeline = Pipeline(cfg, self.hal, self.brain, self.stats)
+        self._load_tables()
+        self.autosaver = Autosaver.from_config(self.store, cfg.persist, clock=self.clock,
+                                               on_event=self._table_event)
+        self._write_endpoints(state_dir)
+        self._episode_start_s = self.clock.monotonic()
+        self._ready = True
+        self.notifier.ready(self._status_line())
+        self.telemetry.event("started", f"robotd {_version()} up on {cfg.hal.url}",
+                             mode=self.brain.mode)
+        log.info("robotd %s up: robot %s, hal %s, mode %s, telemetry %s, control %s",
+                 _version(), self.robot_id, cfg.hal.url, self.brain.mode,
+                 self.telemetry.endpoint, self.control.endpoint)
+
+    def _load_tables(self) -> None:
+        assert self.store is not None and self.brain is not None
+        loaded = self.store.load(expected_signature=self.brain.signature())
+        tables = loaded.tables
+        if tables is not None:
+            self.brain.load_state_dict({"tables": dict(tables.tables),
+                                        "plan": dict(tables.plan)})
+            log.info("loaded the tables of %s from %s", tables.robot_id or "?", loaded.path)
+        self._saved_changes = self.brain.changes()
 
     def _write_endpoints(self, state_dir: Path) -> None:
         # Where this run's sockets really are (an endpoint may ask for an ephemeral port).
+        assert self.telemetry is not None and self.control is not None
         info = {"pid": os.getpid(), "telemetry": self.telemetry.endpoint,
                 "control": self.control.endpoint, "robot": self.robot_id}
         tmp = state_dir / f".endpoints.json.{os.getpid()}"
@@ -137,14 +153,17 @@ class Daemon:
         self.notifier.stopping()
         if self.hal is not None:
             self.hal.close()  # stops the wheels first
-        if self._is_setup:
-            try:
-                self._save_now(reason="shutdown", wait=True)
-            except RobotdError as exc:
-                log.error("could not save the tables at shutdown: %s", exc)
-            self.autosaver.close()
-            self.control.close()
-            self.telemetry.close()
+        if self.autosaver is not None and not self.autosaver.close(
+                self._snapshot if self.brain else None, timeout_s=SHUTDOWN_SAVE_TIMEOUT_S):
+            log.error("the last save did not finish within %.1f s", SHUTDOWN_SAVE_TIMEOUT_S)
+        if self.telemetry is not None and self._ready:
+            self.telemetry.event("stopped", f"robotd stopped after {self.tick_count} ticks")
+        for closer in (self.control, self.telemetry, self.store):
+            if closer is not None:
+                try:
+                    closer.close()
+                except Exception:
+                    log.exception("closing %s failed", type(closer).__name__)
         log.info("robotd stopped after %d ticks", self.tick_count)
 
     # --- requests from signals and the control socket ------------------------------------------
@@ -178,48 +197,48 @@ class Daemon:
             "mode": self._control_mode,
             "save": lambda req: self._control_save(),
             "export": lambda req: self._control_export(),
-            "snapshot": lambda req: {"ok": True, "topics": self.telemetry.snapshot()},
         }
 
     def _set_paused(self, paused: bool) -> dict[str, Any]:
+        if not self._ready:
+            return {"ok": False, "error": "the daemon is still starting"}
         self.paused = paused
         if paused and self.hal is not None:
             self.hal.drive.stop()
-        self.telemetry.event("paused" if paused else "resumed", "by control request")
+        self._event("paused" if paused else "resumed", "by a control request")
         return {"ok": True, "paused": paused}
 
     def _control_mode(self, request: dict[str, Any]) -> dict[str, Any]:
         mode = request.get("mode")
         if mode not in ("learn", "run"):
             return {"ok": False, "error": "mode must be 'learn' or 'run'"}
-        assert self.brain is not None
+        if self.brain is None:
+            return {"ok": False, "error": "the daemon is still starting"}
         self.brain.set_mode(mode)
-        self.telemetry.event("mode", f"mode is now {mode}")
+        self._event("mode", f"mode is now {mode}", mode=mode)
         return {"ok": True, "mode": mode}
 
     def _control_save(self) -> dict[str, Any]:
-        try:
-            path = self._save_now(reason="control", wait=True)
-        except RobotdError as exc:
-            return {"ok": False, "error": str(exc)}
-        return {"ok": True, "path": str(path)}
+        # The save runs on the writer thread; its completion is an `event` (tables_saved).
+        self._start_save("control")
+        return {"ok": True, "saving": True}
 
     def _control_export(self) -> dict[str, Any]:
-        try:
-            self._save_now(reason="export", wait=True)
-            data = self.store.read_bytes()
-        except RobotdError as exc:
-            return {"ok": False, "error": str(exc)}
-        return {"ok": True, "file": data}
+        if self.store is None:
+            return {"ok": False, "error": "the daemon is still starting"}
+        data = self.store.read_bytes()  # the current generation: whole, whatever saves run
+        return {"ok": True, "file": data, "bytes": len(data)}
 
     # --- the tick ------------------------------------------------------------------------------
 
     def tick(self) -> None:
         """One pass of the loop; never blocks on a device, a socket or the disk."""
+        assert self.pipeline is not None and self.control is not None
         stats = self.stats
         stats.begin_tick()
         now_s = self.clock.monotonic()
         sensed = self.pipeline.sense_and_decide(now_s, paused=self.paused)
+        self._last_power = sensed.power
         self._episode_bookkeeping(now_s, sensed.outcome)
         self._maybe_autosave(now_s)
         stats.lap("learn")
@@ -232,93 +251,122 @@ class Daemon:
 
     def _episode_bookkeeping(self, now_s: float, outcome: Outcome | None) -> None:
         arena = self.hal.arena if self.hal is not None else None
-        if arena is None:
+        if arena is None or self.paused:
             return
         if outcome is None and now_s - self._episode_start_s >= self.config.run.episode_timeout_s:
             outcome = Outcome.TIMEOUT
         if outcome is None:
             return
-        assert self.brain is not None and self.hal is not None
+        assert self.brain is not None and self.hal is not None and self.pipeline is not None
         self.brain.end_episode(outcome)
-        self.telemetry.event("episode", f"episode {self.episode} ended: {outcome.value}",
-                             episode=self.episode, outcome=outcome.value,
-                             duration_s=now_s - self._episode_start_s)
+        self._event("episode", f"episode {self.episode} ended: {outcome.value}",
+                    episode=self.episode, outcome=outcome.value,
+                    duration_s=round(now_s - self._episode_start_s, 3))
         self.episode += 1
         self.hal.drive.stop()
         arena.reset()
         self.pipeline.reset_episode()
         self._episode_start_s = self.clock.monotonic()
         if self.brain.changes() != self._saved_changes:
-            self._save_now(reason="episode", wait=False)
+            self._start_save("episode")
 
     def _maybe_autosave(self, now_s: float) -> None:
-        assert self.brain is not None
+        assert self.brain is not None and self.autosaver is not None
         changes = self.brain.changes()
         if changes != self._saved_changes:
             self.autosaver.mark_dirty(now_s)
             self._saved_changes = changes
-        self.autosaver.maybe_save(now_s, self._snapshot)
+        future = self.autosaver.maybe_save(now_s, self._snapshot)
+        if future is not None:
+            self._saves.append(("debounce", future))
+        self._report_saves()
 
-    def _snapshot(self) -> tuple[dict[str, Any], dict[str, Any]]:
-        assert self.brain is not None
-        return self.brain.state_dict(), self.brain.signature()
+    def _snapshot(self) -> TableSet:
+        from robotd.persist import TableSet
 
-    def _save_now(self, *, reason: str, wait: bool) -> Path:
         assert self.brain is not None
+        state = self.brain.state_dict()
+        return TableSet(tables=state["tables"], plan=state["plan"],
+                        signature=self.brain.signature(), robot_id=self.robot_id)
+
+    def _start_save(self, reason: str) -> None:
+        if self.autosaver is None or self.brain is None:
+            return
         self._saved_changes = self.brain.changes()
-        return self.autosaver.save_now(self._snapshot, wait=wait, reason=reason)
+        self._saves.append((reason, self.autosaver.save_now(self._snapshot, reason=reason)))
 
-    def _on_store_event(self, kind: str, detail: str) -> None:
-        log.warning("tables: %s: %s", kind, detail)
-        if self._is_setup:
-            self.telemetry.event(kind, detail, level="warning")
-        else:
-            self._pending_events.append((kind, detail))
+    def _report_saves(self) -> None:
+        """Announce finished saves (and failures) on the tick thread, where sockets live."""
+        if not self._saves:
+            return
+        still: list[tuple[str, Future[SaveResult]]] = []
+        for reason, future in self._saves:
+            if not future.done():
+                still.append((reason, future))
+                continue
+            exc = future.exception()
+            if exc is not None:
+                log.error("saving the tables (%s) failed: %s", reason, exc)
+                self._event("tables_save_failed", str(exc), level="error", reason=reason)
+            else:
+                result = future.result()
+                self._event("tables_saved", f"generation {result.generation} saved",
+                            level="debug", reason=reason, generation=result.generation,
+                            bytes=result.file_bytes, duration_s=round(result.duration_s, 4))
+        self._saves = still
 
-    _pending_events: list[tuple[str, str]] = []
+    def _table_event(self, kind: str, detail: dict[str, Any]) -> None:
+        message = str(detail.get("message", kind))
+        log.warning("tables: %s", message)
+        data = {k: v for k, v in detail.items() if k != "message"}
+        self._event(kind, message, level="warning", **data)
+
+    def _event(self, kind: str, message: str, *, level: str = "info", **data: Any) -> None:
+        if self.telemetry is not None:
+            self.telemetry.event(kind, message, level=level, **data)
 
     def _publish(self, now_s: float, detections: list[Any] | None) -> None:
-        assert self.hal is not None and self.brain is not None
+        assert self.hal is not None and self.brain is not None and self.telemetry is not None
+        assert self.pipeline is not None
         tel = self.telemetry
         faults = self.hal.faults()
         if faults != self._faults:
             for name, detail in faults.items():
                 if self._faults.get(name) != detail:
                     tel.event("fault", f"{name}: {detail}", level="warning", device=name)
+                    log.warning("fault: %s: %s", name, detail)
             for name in set(self._faults) - set(faults):
                 tel.event("recovered", f"{name} is healthy again", device=name)
+                log.info("recovered: %s", name)
             self._faults = faults
         if tel.due("health", now_s):
-            tel.publish("health", self.health())
+            tel.publish("health", self.health(), now_s)
         if tel.due("perception", now_s):
-            tel.publish("perception", self.pipeline.sensors.telemetry(detections))
-        fields = self.brain.telemetry()
-        for topic in ("asm", "learn"):
-            if topic in fields and tel.due(topic, now_s):
-                tel.publish(topic, fields[topic])
-        self._systemd(now_s)
+            tel.publish("perception", self.pipeline.sensors.telemetry(detections), now_s)
+        if tel.due("asm", now_s) or tel.due("learn", now_s):
+            fields = self.brain.telemetry()
+            for topic in ("asm", "learn"):
+                if tel.due(topic, now_s):
+                    tel.publish(topic, fields[topic], now_s)
+        self._systemd()
 
-    def _systemd(self, now_s: float) -> None:
+    def _systemd(self) -> None:
         interval = self.notifier.watchdog_interval_s
-        mono = time.monotonic()  # the watchdog is about real time even in a fast run
+        mono = time.monotonic()  # systemd's watchdog is about real time, even in a fast run
         if interval is not None and mono - self._last_watchdog_s >= interval:
+            # Only from the loop, so a hung loop lets the watchdog fire and systemd restart us.
             self._last_watchdog_s = mono
             self.notifier.watchdog()
-        if mono - self._last_status_s >= 2.0:
+        if mono - self._last_status_s >= STATUS_INTERVAL_S:
             self._last_status_s = mono
             self.notifier.status(self._status_line())
 
     # --- reporting -----------------------------------------------------------------------------
 
-    def tick_rate_hz(self) -> float:
-        """The recent tick rate (1 / median period), from the loop's own timing."""
-        return self._rate_hz
-
-    _rate_hz = 0.0
-
     def health(self) -> dict[str, Any]:
-        """The fields of the ``health`` topic."""
+        """The fields of the ``health`` topic (docs/telemetry.md)."""
         summary = self.stats.summary_ms()["total"]
+        power = self._last_power
         return {
             "tick": self.tick_count,
             "rate_hz": round(self._rate_hz, 3),
@@ -326,29 +374,33 @@ class Daemon:
             "overruns": self.stats.overruns,
             "tick_ms_p50": round(summary["p50"], 4),
             "tick_ms_p99": round(summary["p99"], 4),
-            "faults": dict(self._faults),
+            "cpu_pct": round(self._cpu.percent(), 2),
+            "rss_kb": _rss_kb(),
+            "faults": _dedupe_faults(self._faults),
             "mode": self.brain.mode if self.brain else "",
             "paused": self.paused,
+            "battery_v": None if power is None else round(power.voltage_v, 3),
+            "battery_frac": (None if power is None or self.hal is None
+                             else round(self.hal.power.charge_fraction(power), 3)),
+            "charging": bool(power.charging) if power is not None else False,
             "episode": self.episode,
-            "rss_kb": _rss_kb(),
+            "uptime_s": round(time.monotonic() - self._started_mono, 1),
         }
 
     def status(self) -> dict[str, Any]:
         """The reply to the control command ``status``."""
+        asm = self.brain.telemetry()["asm"] if self.brain is not None else {}
         return {**self.health(), "robot": self.robot_id, "hal": self.config.hal.url,
-                "version": self._version()}
+                "version": _version(), "task": asm.get("task"),
+                "action_pattern": asm.get("action_pattern")}
 
     def _status_line(self) -> str:
-        task = ""
-        if self.brain is not None:
-            task = str(self.brain.telemetry().get("asm", {}).get("task", ""))
-        return f"task {task or '-'}, {self._rate_hz:.1f} Hz, {self.stats.overruns} overruns"
-
-    @staticmethod
-    def _version() -> str:
-        from robotd._version import __version__
-
-        return __version__
+        task = None
+        if self.brain is not None and self.brain.task is not None:
+            task = self.brain.task.name
+        paused = ", paused" if self.paused else ""
+        return (f"task {task or '-'}, {self._rate_hz:.1f} Hz, "
+                f"{self.stats.overruns} overruns{paused}")
 
     # --- the loop ------------------------------------------------------------------------------
 
@@ -363,6 +415,7 @@ class Daemon:
             if self._reload_requested:
                 self._reload_requested = False
                 self._reload()
+                period_s = self.config.tick.period_s
             self.tick()
             now_s = self.clock.monotonic()
             period_seen = now_s - last_tick_s
@@ -384,17 +437,44 @@ class Daemon:
             return
         try:
             new = load_config(self.config_path)
+            # What needs a restart keeps its running value; the rest takes effect now.
+            new = with_overrides(new, persist={"state_dir": self.config.persist.state_dir},
+                                 hal={"url": self.config.hal.url,
+                                      "camera_url": self.config.hal.camera_url})
         except ConfigError as exc:
             log.error("SIGHUP: keeping the old config: %s", exc)
-            self.telemetry.event("config", f"reload refused: {exc}", level="error")
+            self._event("config", f"reload refused: {exc}", level="error")
             return
-        # What can change at run time: rates, tick, colours, log level; the rest needs a restart.
-        self.config = with_overrides(new, persist={"state_dir": self.config.persist.state_dir},
-                                     hal={"url": self.config.hal.url,
-                                          "camera_url": self.config.hal.camera_url})
-        logging.getLogger().setLevel(self.config.log.level.upper())
-        self.telemetry.event("config", f"reloaded {self.config_path}")
+        self.config = new
+        if self.pipeline is not None:
+            self.pipeline.config = new
+        logging.getLogger().setLevel(new.log.level.upper())
+        self._event("config", f"reloaded {self.config_path}")
         log.info("SIGHUP: reloaded %s", self.config_path)
+
+
+class _CpuMeter:
+    """Process CPU time as a percentage of one core, over the interval since the last read."""
+
+    def __init__(self) -> None:
+        self._wall = time.monotonic()
+        self._cpu = time.process_time()
+        self._last = 0.0
+
+    def percent(self) -> float:
+        wall, cpu = time.monotonic(), time.process_time()
+        if wall - self._wall >= 0.5:  # too short an interval says nothing
+            self._last = 100.0 * (cpu - self._cpu) / (wall - self._wall)
+            self._wall, self._cpu = wall, cpu
+        return self._last
+
+
+def _dedupe_faults(faults: dict[str, str]) -> dict[str, str]:
+    """One entry per distinct fault: a serial link fault is every board device's fault."""
+    by_detail: dict[str, list[str]] = {}
+    for device, detail in faults.items():
+        by_detail.setdefault(detail, []).append(device)
+    return {"+".join(sorted(devices)): detail for detail, devices in by_detail.items()}
 
 
 def _rss_kb() -> int:
@@ -404,6 +484,12 @@ def _rss_kb() -> int:
     except (OSError, ValueError, IndexError):
         return 0
     return resident_pages * (os.sysconf("SC_PAGE_SIZE") // 1024)
+
+
+def _version() -> str:
+    from robotd._version import __version__
+
+    return __version__
 
 
 def config_for_run(args: argparse.Namespace) -> Config:
@@ -445,5 +531,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         daemon.setup()
         return daemon.run()
+    except RobotdError:
+        raise
     finally:
         daemon.close()

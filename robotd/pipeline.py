@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from robotd.config import Config
+from robotd.hal.base import PowerStatus
 from robotd.hal.bundle import Hal, Outcome
 from robotd.hal.camera_model import PinholeCamera
 from robotd.odometry import OdometryIntegrator
@@ -30,6 +31,7 @@ class Sensed:
     detections: list[Detection] | None  # None: no new frame this tick
     command: MotorCommand | None  # None: paused
     outcome: Outcome | None  # the arena's verdict (simulator only)
+    power: PowerStatus
 
 
 class Pipeline:
@@ -97,7 +99,7 @@ class Pipeline:
         )
         command = None if paused else self.brain.step(obs)
         stats.lap("asm")
-        return Sensed(obs, detections, command, outcome)
+        return Sensed(obs, detections, command, outcome, power)
 
     def act(self, command: MotorCommand | None) -> None:
         """Send the command to the wheels and the head (nothing when paused)."""

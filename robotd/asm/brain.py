@@ -89,7 +89,22 @@ class AsmBrain:
         self.episodes = 0
         self.outcomes: Counter[str] = Counter()
         self._changes_base = 0
+        self.episodic = True
         self.layer.begin_episode()
+
+    def set_episodic(self, episodic: bool) -> None:
+        """Whether trials end (the simulator's arena says so) and can be discarded.
+
+        Without an arena (the real robot) nothing ends a trial, so learning is committed as
+        it happens instead of being journaled for a verdict that never comes.
+        """
+        if episodic == self.episodic:
+            return
+        self.episodic = episodic
+        if episodic:
+            self.layer.begin_episode()
+        else:
+            self.layer.end_episode(True, None)
 
     # --- the tick -----------------------------------------------------------------------------
 
@@ -198,7 +213,8 @@ class AsmBrain:
         self.outcomes[outcome.value] += 1
         self.episodes += 1
         self.reset()
-        self.layer.begin_episode()
+        if self.episodic:
+            self.layer.begin_episode()
 
     def reset(self) -> None:
         """Forget the episode in progress (not what was learned)."""
@@ -235,10 +251,15 @@ class AsmBrain:
         """Tables (one learner per learned pattern, one for the plan) and the plan."""
         tables = {name: p.learner.state_dict() for name, p in self.learned_patterns().items()}
         tables["plan"] = self.plan_learner.learner.state_dict()
-        return {"tables": tables, "plan": self.plan.to_plain()}
+        trees = {sbm.name: [d.to_plain() for d in sbm.dbms] for sbm in self.plan.sbms}
+        return {"tables": tables, "plan": trees}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore learned tables and the plan (what is missing keeps its current value)."""
+        """Restore learned tables and DBM trees (what is missing keeps its current value).
+
+        The SBMs themselves (drives, filters, gains) come from the config; the tables carry
+        the DBM trees under them, by SBM name.
+        """
         try:
             tables = state.get("tables", {})
             for name, pattern in self.learned_patterns().items():
@@ -246,8 +267,10 @@ class AsmBrain:
                     pattern.learner.load_state_dict(tables[name])
             if "plan" in tables:
                 self.plan_learner.learner.load_state_dict(tables["plan"])
-            if "plan" in state:
-                self.plan = ReactivePlan.from_plain(state["plan"])
+            trees = state.get("plan", {})
+            for sbm in self.plan.sbms:
+                if sbm.name in trees:
+                    sbm.dbms = [DBM.from_plain(node) for node in trees[sbm.name]]
         except (LearnError, KeyError, TypeError, ValueError) as exc:
             raise TableError(f"the tables do not fit this robot's ASM: {exc}") from None
         self._changes_base += 1
@@ -283,6 +306,7 @@ class AsmBrain:
             "episodes": self.episodes,
             "outcomes": dict(self.outcomes),
             "steps": dict(self.layer.steps),
+            "rewards": {k: float(v) for k, v in self.layer.rewards.items()},
             "patterns_fired": self.patterns_fired,
             "table_states": {n: p.table_size() for n, p in self.learned_patterns().items()},
             "ltm_edges": {n: len(getattr(p.learner, "ltm", ())) for n, p in

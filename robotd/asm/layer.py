@@ -64,6 +64,8 @@ class ActionPatternLayer:
         #: primitive actions performed per pattern since :meth:`reset_counts`
         self.steps: Counter[str] = Counter()
         self.activations: Counter[str] = Counter()
+        #: self-generated reward collected per pattern (1 each time its reward state is reached)
+        self.rewards: Counter[str] = Counter()
         self._current: Primitive = STOP
         self._until_s = float("-inf")
         self._pending: tuple[Hashable, int] | None = None  # (state, action) awaiting s'
@@ -85,6 +87,7 @@ class ActionPatternLayer:
         """Zero the step and activation counters."""
         self.steps.clear()
         self.activations.clear()
+        self.rewards.clear()
 
     def at_boundary(self, now_s: float) -> bool:
         """Whether the current primitive has run its course (a new one is due)."""
@@ -135,6 +138,7 @@ class ActionPatternLayer:
 
     def _boundary(self, percept: Percept, pattern: ActionPattern) -> None:
         if pattern.reached(percept):
+            self.rewards[pattern.name] += 1
             self._close_pending(percept, reached=True)
             self.status = PatternStatus.REACHED
             self._current = STOP
