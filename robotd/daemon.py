@@ -14,6 +14,7 @@ Saving happens on the autosaver's thread; the tick only hands it a plain-data sn
 from __future__ import annotations
 
 import argparse
+import collections
 import json
 import logging
 import os
@@ -43,6 +44,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+RATE_WINDOW_TICKS = 50  # the tick rate in health is measured over this many ticks
 STATUS_INTERVAL_S = 2.0  # how often STATUS= goes to systemd
 SHUTDOWN_SAVE_TIMEOUT_S = 1.5  # SIGTERM must exit within 2 s, tables saved
 
@@ -158,12 +160,20 @@ class Daemon:
             log.error("the last save did not finish within %.1f s", SHUTDOWN_SAVE_TIMEOUT_S)
         if self.telemetry is not None and self._ready:
             self.telemetry.event("stopped", f"robotd stopped after {self.tick_count} ticks")
-        for closer in (self.control, self.telemetry, self.store):
-            if closer is not None:
-                try:
-                    closer.close()
-                except Exception:
-                    log.exception("closing %s failed", type(closer).__name__)
+        closers: list[Callable[[], object]] = []
+        if self.control is not None:
+            closers.append(self.control.close)
+        if self.telemetry is not None:
+            telemetry = self.telemetry
+            # A moment for the last events (stopped, saved) to leave; LINGER is 0 otherwise.
+            closers.append(lambda: telemetry.close(linger_s=0.2))
+        if self.store is not None:
+            closers.append(self.store.close)
+        for closer in closers:
+            try:
+                closer()
+            except Exception:
+                log.exception("closing failed")
         log.info("robotd stopped after %d ticks", self.tick_count)
 
     # --- requests from signals and the control socket ------------------------------------------
@@ -224,8 +234,13 @@ class Daemon:
         return {"ok": True, "saving": True}
 
     def _control_export(self) -> dict[str, Any]:
-        if self.store is None:
+        if self.store is None or self.autosaver is None:
             return {"ok": False, "error": "the daemon is still starting"}
+        if not self.store.main_path.exists():
+            # Nothing saved yet: this once, the operator's request waits for a first save.
+            self._start_save("export")
+            self.autosaver.flush(timeout_s=5.0)
+            self._report_saves()
         data = self.store.read_bytes()  # the current generation: whole, whatever saves run
         return {"ok": True, "file": data, "bytes": len(data)}
 
@@ -408,7 +423,7 @@ class Daemon:
         """Tick at the configured rate until stopped (or ``max_ticks``); returns the exit code."""
         period_s = self.config.tick.period_s
         next_s = self.clock.monotonic()
-        last_tick_s = next_s
+        stamps: collections.deque[float] = collections.deque(maxlen=RATE_WINDOW_TICKS)
         while not self._stop_requested:
             if self.max_ticks is not None and self.tick_count >= self.max_ticks:
                 break
@@ -418,12 +433,9 @@ class Daemon:
                 period_s = self.config.tick.period_s
             self.tick()
             now_s = self.clock.monotonic()
-            period_seen = now_s - last_tick_s
-            last_tick_s = now_s
-            if period_seen > 0:
-                # An exponential average is enough for a health figure and costs nothing.
-                rate = 1.0 / period_seen
-                self._rate_hz = rate if self._rate_hz == 0 else 0.9 * self._rate_hz + 0.1 * rate
+            stamps.append(now_s)
+            if len(stamps) >= 2 and stamps[-1] > stamps[0]:
+                self._rate_hz = (len(stamps) - 1) / (stamps[-1] - stamps[0])
             next_s += period_s
             if now_s > next_s:
                 self.stats.overruns += 1
@@ -448,6 +460,8 @@ class Daemon:
         self.config = new
         if self.pipeline is not None:
             self.pipeline.config = new
+        if self.control is not None:
+            self.control.reload_authorized_keys()
         logging.getLogger().setLevel(new.log.level.upper())
         self._event("config", f"reloaded {self.config_path}")
         log.info("SIGHUP: reloaded %s", self.config_path)
