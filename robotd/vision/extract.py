@@ -216,6 +216,21 @@ class ObjectExtractor:
         # frame, at a fraction of the cost when the object is small.
         rx, ry, rw, rh = cv2.boundingRect(mask)
         labels = self._labels_flat[: rw * rh].reshape(rh, rw)
+        # OpenCV's thread pool costs more than it saves on a small region (measured: 19 vs
+        # 30 us for a blob's box here); only a region as large as a frame quarter is worth it.
+        threads = cv2.getNumThreads()
+        single = threads > 1 and rw * rh < self._labels_flat.size // 4
+        if single:
+            cv2.setNumThreads(1)
+        try:
+            return self._label_region(mask, labels, min_area_px, rx, ry)
+        finally:
+            if single:
+                cv2.setNumThreads(threads)
+
+    def _label_region(self, mask: npt.NDArray[np.uint8], labels: npt.NDArray[np.int32],
+                      min_area_px: int, rx: int, ry: int) -> _Blob | None:
+        rh, rw = labels.shape
         count, _, cc_stats, centroids = cv2.connectedComponentsWithStats(
             mask[ry:ry + rh, rx:rx + rw], labels=labels, connectivity=8, ltype=cv2.CV_32S)
         stats = cast("npt.NDArray[np.int32]", cc_stats)

@@ -117,15 +117,13 @@ class PolarBeliefs:
         self._var_range = config.detection_range_sigma ** 2
         self._var_range_cell = self._dlog ** 2 / 12.0
         self._log_span = math.log(config.range_max_m / config.range_min_m)
-        # Process noise per frame as a three-tap blur: a share a of the mass to each
-        # neighbour adds 2a cells^2 of variance (a <= 0.25 keeps the taps positive).
-        self._spread_sector = min((config.process_noise_deg / self.cell_deg) ** 2 / 2.0, 0.25)
-        self._spread_ring = min((config.process_noise_range / self._dlog) ** 2 / 2.0, 0.25)
         self.p: FloatArray = np.empty((count, self.cells))
-        self._features: FloatArray = np.empty((4 + self._bands, self.cells))
-        self._features[-1] = 1.0
+        # Rows: cos, sin, log-range, its square, ones, one row per distance band.
+        self._features: FloatArray = np.empty((5 + self._bands, self.cells))
+        self._features[4] = 1.0
         self._directions = self._features[:2]  # (2, cells) views of the rows
         self._log_r = self._features[2]
+        self._quadratic = self._features[:5]
         self.reset()
 
     # --- state -----------------------------------------------------------------------------
@@ -137,8 +135,9 @@ class PolarBeliefs:
             self.p.fill(uniform)
             self._theta_deg = 0.0  # current robot heading in the grid frame
             self._tx_m = self._ty_m = 0.0  # current robot position in the grid frame
-            self._var_heading_deg2 = 0.0
-            self._var_shift_m2 = 0.0
+            self._var_heading_deg2 = 0.0  # pending: uniform bearing spread
+            self._var_shift_m2 = 0.0  # pending: a position error, spread d / r per ring
+            self._var_log_range = 0.0  # pending: a relative range spread
             self._frame_valid = False
         else:
             self.p[index].fill(uniform)
@@ -176,12 +175,13 @@ class PolarBeliefs:
         r0 = float(self.ring_centres_m[0])
         shift_deg = math.degrees(math.sqrt(self._var_shift_m2) / r0)
         bearing = math.hypot(math.sqrt(self._var_heading_deg2), shift_deg) / self.cell_deg
-        log_range = math.sqrt(self._var_shift_m2) / r0 / self._dlog
+        log_range = math.sqrt(self._var_shift_m2 / r0 ** 2 + self._var_log_range) / self._dlog
         return max(bearing, log_range)
 
     def _apply_blur(self) -> None:
-        """Apply the accumulated odometry noise: blur along the sectors and across the rings."""
-        if self._var_heading_deg2 == 0.0 and self._var_shift_m2 == 0.0:
+        """Apply the accumulated noise: a blur along the sectors and across the rings."""
+        if self._var_heading_deg2 == 0.0 and self._var_shift_m2 == 0.0 and (
+                self._var_log_range == 0.0):
             return
         polar = self.p.reshape(self.count, self.rings, self.sectors)
         # Per ring: a sideways error of d metres is d / r radians of bearing.
@@ -192,7 +192,8 @@ class PolarBeliefs:
         transfer = np.exp(-2.0 * (math.pi * sigma[:, None] * freq[None, :] / self.sectors) ** 2)
         polar = np.fft.irfft(np.fft.rfft(polar, axis=2) * transfer, n=self.sectors, axis=2)
         # Across rings: a relative range error; rings are even in log-range, so sigma / r.
-        sigma_rings = np.sqrt(self._var_shift_m2) / self.ring_centres_m / self._dlog
+        sigma_rings = np.sqrt(self._var_shift_m2 / self.ring_centres_m ** 2
+                              + self._var_log_range) / self._dlog
         if float(sigma_rings.max()) > 0.05:
             index = np.arange(self.rings, dtype=np.float64)
             spread = np.maximum(sigma_rings, 1e-3)[:, None]
@@ -202,6 +203,7 @@ class PolarBeliefs:
         self.p = np.ascontiguousarray(np.maximum(polar, 0.0).reshape(self.count, self.cells))
         self._var_heading_deg2 = 0.0
         self._var_shift_m2 = 0.0
+        self._var_log_range = 0.0
 
     def _regrid(self) -> None:
         """Re-sample the belief on a grid centred on the robot (orientation unchanged)."""
@@ -232,9 +234,9 @@ class PolarBeliefs:
     def _frame(self) -> None:
         """Each cell's direction and log-range in the current robot frame (cached).
 
-        Kept as the rows of ``_features`` (cos, sin, log-range, one row per distance band,
-        ones), so that a belief times its transpose sums everything the readouts need, and
-        directions as (cos, sin) pairs so that angle differences need no float modulo.
+        Kept as the rows of ``_features`` (cos, sin, log-range, its square, ones, one row per
+        distance band), so that a belief times its transpose sums everything the readouts
+        need, and directions as (cos, sin) pairs so that angle differences need no modulo.
         """
         if self._frame_valid:
             return
@@ -255,9 +257,10 @@ class PolarBeliefs:
             np.multiply(y * cos_t - x * sin_t, inv_r, out=sin)
             np.log(r2, out=log_r)
             log_r *= 0.5
+        np.multiply(log_r, log_r, out=features[3])
         # Distance band rows: 1 where the cell's range is in the band.
         at_least = log_r[None, :] >= self._band_edges_log[:, None]  # (edges, cells)
-        bands = features[3:3 + self._bands]
+        bands = features[5:5 + self._bands]
         bands[0] = 1.0
         bands[1:] = at_least
         bands[:-1] -= at_least
@@ -283,39 +286,38 @@ class PolarBeliefs:
         if len(measurements) != self.count:
             raise ValueError(f"need {self.count} measurements, got {len(measurements)}")
         cfg = self.config
+        self._add_process_noise()
         self._frame()
-        self._process_noise()
         factor: FloatArray | None = None
         if any(m is not None for m in measurements):
             # All objects at once with per-object coefficients: L = w G + floor, G the
             # measurement's Gaussian scaled to peak 1 (see __init__); objects without a
             # detection get w = 0, floor = 1 here and their rows are replaced below.
-            units, logs, kappas, range_ks, floors, weights = [], [], [], [], [], []
+            #   log G = kappa (u . d - 1) - k_r (log r - log m)^2
+            #         = [kappa ux, kappa uy, 2 k_r log m, -k_r, -kappa - k_r log m^2]
+            #           . [cos, sin, log r, log r^2, 1]    (one matrix product for all objects)
+            rows, weights, floors = [], [], []
             outlier = cfg.outlier_probability
             for m in measurements:
                 if m is None:
-                    units.append((1.0, 0.0))
-                    logs.append(0.0)
-                    kappas.append(0.0)
-                    range_ks.append(0.0)
-                    floors.append(1.0)
+                    rows.append((0.0, 0.0, 0.0, 0.0, 0.0))
                     weights.append(0.0)
+                    floors.append(1.0)
                     continue
                 c = min(max(m.confidence, 1e-3), 1.0)
                 var_b = self._var_bearing / c + self._var_bearing_cell
                 var_r = self._var_range / c + self._var_range_cell
+                kappa = 1.0 / var_b  # von Mises ~ Gaussian of that variance
+                k_r = 0.5 / var_r
                 angle = math.radians(m.bearing_deg)
-                units.append((math.cos(angle), math.sin(angle)))
-                logs.append(math.log(max(m.distance_m, 1e-3)))
-                kappas.append(1.0 / var_b)  # von Mises ~ Gaussian of that variance
-                range_ks.append(0.5 / var_r)
+                log_m = math.log(max(m.distance_m, 1e-3))
+                rows.append((kappa * math.cos(angle), kappa * math.sin(angle), 2.0 * k_r * log_m,
+                             -k_r, -kappa - k_r * log_m * log_m))
+                weights.append(1.0 - outlier)
                 # Divided by N's peak density 1 / (2 pi sigma_b sigma_r), U is this ratio.
                 floors.append(outlier * math.sqrt(var_b * var_r) / self._log_span)
-                weights.append(1.0 - outlier)
-            z = (np.array(units) @ self._directions - 1.0) * np.array(kappas)[:, None]
-            z -= np.array(range_ks)[:, None] * (
-                self._log_r[None, :] - np.array(logs)[:, None]) ** 2
-            factor = np.exp(z)
+            factor = np.array(rows) @ self._quadratic
+            np.exp(factor, out=factor)
             factor *= np.array(weights)[:, None]
             factor += np.array(floors)[:, None]
         unseen = [k for k, m in enumerate(measurements) if m is None]
@@ -333,24 +335,17 @@ class PolarBeliefs:
         self.p += _UNIFORM_MIX / self.cells
         self._readout = None
 
-    def _process_noise(self) -> None:
-        """Spread every belief a little along the sectors (circular) and across the rings."""
-        polar = self.p.reshape(self.count, self.rings, self.sectors)
-        a = self._spread_sector
-        if a > 0.0:
-            keep = polar * (1.0 - 2.0 * a)
-            keep += a * np.roll(polar, 1, axis=2)
-            keep += a * np.roll(polar, -1, axis=2)
-            polar = keep
-        b = self._spread_ring
-        if b > 0.0:
-            moved = polar * b
-            polar = polar - 2.0 * moved
-            polar[:, 1:] += moved[:, :-1]
-            polar[:, :-1] += moved[:, 1:]
-            polar[:, 0] += moved[:, 0]  # what would leave the grid stays at its edge
-            polar[:, -1] += moved[:, -1]
-        self.p = polar.reshape(self.count, self.cells)
+    def _add_process_noise(self) -> None:
+        """One frame's process noise, pending like the odometry's (applied at half a cell).
+
+        Applied lazily the belief can get sharper than its steady state for a few frames
+        between two blurs, but never so sharp that a detection a cell away cannot move it.
+        """
+        cfg = self.config
+        self._var_heading_deg2 += cfg.process_noise_deg ** 2
+        self._var_log_range += cfg.process_noise_range ** 2
+        if self._pending_blur_cells() >= _BLUR_AT_CELLS:
+            self._apply_blur()
 
     def _visibility(self, centre_deg: float, hfov_deg: float, nearest_m: float | None,
                     forward_m: float) -> FloatArray:
@@ -397,10 +392,12 @@ class PolarBeliefs:
     def readouts(self) -> list[Readout]:
         """Most likely bearing, certainty and distance of every object (cached).
 
-        The peak is found on the grid's own sectors (window sums of the ring-summed belief),
-        then refined with the cells' exact current directions: the mean direction of the mass
-        within 1.5 windows of it is the most likely bearing, and the mass within one window of
-        that is the certainty (with its mean log-range and its distance band masses).
+        The peak is the sector whose window (``known_window_deg`` either side) holds the most
+        mass, found on the grid's own sectors (window sums of the ring-summed belief, turned
+        by the pending rotation), refined once by the mean direction of the cells within 1.5
+        windows of it; the cells whose exact current direction lies within one window of
+        that give, in one matrix product, the certainty (their mass), the most likely bearing
+        (their mean direction), the distance (their mean log-range) and the band masses.
         """
         if self._readout is not None:
             return self._readout
@@ -408,17 +405,22 @@ class PolarBeliefs:
         polar = self.p.reshape(self.count, self.rings, self.sectors)
         peak = np.argmax(polar.sum(axis=1) @ self._box, axis=1)
         rough = np.radians((peak - self._zero_sector) * self.cell_deg - self._theta_deg)
+        # The grid's sectors ignore a pending translation (up to regrid_mm), which near the
+        # robot turns bearings a lot: first the mean direction within 1.5 windows ...
         units = np.stack([np.cos(rough), np.sin(rough)], axis=1)
-        sums = (self.p * (units @ self._directions >= self._cos_wide)) @ self._features.T
-        best = np.arctan2(sums[:, 1], sums[:, 0])
-        units = np.stack([np.cos(best), np.sin(best)], axis=1)
+        mean = (self.p * (units @ self._directions >= self._cos_wide)) @ self._directions.T
+        centre = np.arctan2(mean[:, 1], mean[:, 0])
+        # ... then everything within one window of that.
+        units = np.stack([np.cos(centre), np.sin(centre)], axis=1)
         sums = (self.p * (units @ self._directions >= self._cos_window)) @ self._features.T
-        total = np.maximum(sums[:, -1], 1e-300)
+        best = np.arctan2(sums[:, 1], sums[:, 0])
+        total = np.maximum(sums[:, 4], 1e-300)
         log_r = sums[:, 2] / total
-        bands = sums[:, 3:3 + self._bands] / total[:, None]
-        best_deg = np.degrees(best)
-        self._readout = [
-            Readout(float(best_deg[k]), float(sums[k, -1]), math.exp(float(log_r[k])),
-                    tuple(float(v) for v in bands[k]))
-            for k in range(self.count)]
+        bands = sums[:, 5:5 + self._bands] / total[:, None]
+        best_deg = np.degrees(best).tolist()
+        certainty = sums[:, 4].tolist()
+        distance = np.exp(log_r).tolist()
+        band_rows = bands.tolist()
+        self._readout = [Readout(best_deg[k], certainty[k], distance[k], tuple(band_rows[k]))
+                         for k in range(self.count)]
         return self._readout
