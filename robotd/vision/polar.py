@@ -93,6 +93,7 @@ class PolarBeliefs:
         r = self.ring_centres_m[:, None]
         self._gx: FloatArray = np.ravel(r * self._cos_b[None, :])
         self._gy: FloatArray = np.ravel(r * self._sin_b[None, :])
+        self._gxy: FloatArray = np.stack([self._gx, self._gy])  # (2, cells)
         self._log_rings: FloatArray = np.repeat(np.log(self.ring_centres_m), self.sectors)
         self._offsets = (np.arange(count) * self.cells)[:, None]  # bincount per object
         self._offsets_b = (np.arange(count) * self.sectors)[:, None]
@@ -249,12 +250,12 @@ class PolarBeliefs:
             sin.reshape(self.rings, self.sectors)[:] = self._sin_b * cos_t - self._cos_b * sin_t
             log_r[:] = self._log_rings
         else:
-            x = self._gx - self._tx_m
-            y = self._gy - self._ty_m
-            r2 = np.maximum(x * x + y * y, 1e-12)
-            inv_r = 1.0 / np.sqrt(r2)
-            np.multiply(x * cos_t + y * sin_t, inv_r, out=cos)
-            np.multiply(y * cos_t - x * sin_t, inv_r, out=sin)
+            # Few numpy calls (each costs more than its arithmetic on this many cells).
+            xy = self._gxy - np.array([[self._tx_m], [self._ty_m]])
+            r2 = np.einsum("ij,ij->j", xy, xy)
+            np.maximum(r2, 1e-12, out=r2)
+            turn = np.array([[cos_t, sin_t], [-sin_t, cos_t]])  # rotate by -theta
+            np.multiply(turn @ xy, r2 ** -0.5, out=features[:2])
             np.log(r2, out=log_r)
             log_r *= 0.5
         np.multiply(log_r, log_r, out=features[3])
@@ -296,12 +297,13 @@ class PolarBeliefs:
             #   log G = kappa (u . d - 1) - k_r (log r - log m)^2
             #         = [kappa ux, kappa uy, 2 k_r log m, -k_r, -kappa - k_r log m^2]
             #           . [cos, sin, log r, log r^2, 1]    (one matrix product for all objects)
-            rows, weights, floors = [], [], []
+            # The weight 1 - e rides in the exponent's constant (no detection: exp(-inf) = 0).
+            rows, floors = [], []
             outlier = cfg.outlier_probability
+            log_weight = math.log(1.0 - outlier)
             for m in measurements:
                 if m is None:
-                    rows.append((0.0, 0.0, 0.0, 0.0, 0.0))
-                    weights.append(0.0)
+                    rows.append((0.0, 0.0, 0.0, 0.0, -800.0))
                     floors.append(1.0)
                     continue
                 c = min(max(m.confidence, 1e-3), 1.0)
@@ -312,13 +314,11 @@ class PolarBeliefs:
                 angle = math.radians(m.bearing_deg)
                 log_m = math.log(max(m.distance_m, 1e-3))
                 rows.append((kappa * math.cos(angle), kappa * math.sin(angle), 2.0 * k_r * log_m,
-                             -k_r, -kappa - k_r * log_m * log_m))
-                weights.append(1.0 - outlier)
+                             -k_r, -kappa - k_r * log_m * log_m + log_weight))
                 # Divided by N's peak density 1 / (2 pi sigma_b sigma_r), U is this ratio.
                 floors.append(outlier * math.sqrt(var_b * var_r) / self._log_span)
             factor = np.array(rows) @ self._quadratic
             np.exp(factor, out=factor)
-            factor *= np.array(weights)[:, None]
             factor += np.array(floors)[:, None]
         unseen = [k for k, m in enumerate(measurements) if m is None]
         if unseen:
@@ -330,7 +330,8 @@ class PolarBeliefs:
                 factor[unseen] = negative
         if factor is not None:
             self.p *= factor
-        total = self.p.sum(axis=1, keepdims=True) * (1.0 / (1.0 - _UNIFORM_MIX))
+        total = self.p.sum(axis=1, keepdims=True)
+        total *= 1.0 / (1.0 - _UNIFORM_MIX)
         self.p /= total
         self.p += _UNIFORM_MIX / self.cells
         self._readout = None
@@ -404,15 +405,19 @@ class PolarBeliefs:
         self._frame()
         polar = self.p.reshape(self.count, self.rings, self.sectors)
         peak = np.argmax(polar.sum(axis=1) @ self._box, axis=1)
-        rough = np.radians((peak - self._zero_sector) * self.cell_deg - self._theta_deg)
+        units = []
+        for j in peak.tolist():
+            angle = math.radians((j - self._zero_sector) * self.cell_deg - self._theta_deg)
+            units.append((math.cos(angle), math.sin(angle)))
         # The grid's sectors ignore a pending translation (up to regrid_mm), which near the
         # robot turns bearings a lot: first the mean direction within 1.5 windows ...
-        units = np.stack([np.cos(rough), np.sin(rough)], axis=1)
-        mean = (self.p * (units @ self._directions >= self._cos_wide)) @ self._directions.T
-        centre = np.arctan2(mean[:, 1], mean[:, 0])
+        near = np.array(units) @ self._directions >= self._cos_wide
+        mean = (self.p * near) @ self._directions.T
+        units = [(c / h, s / h) if (h := math.hypot(c, s)) > 0 else (1.0, 0.0)
+                 for c, s in mean.tolist()]
         # ... then everything within one window of that.
-        units = np.stack([np.cos(centre), np.sin(centre)], axis=1)
-        sums = (self.p * (units @ self._directions >= self._cos_window)) @ self._features.T
+        sums = (self.p * (np.array(units) @ self._directions >= self._cos_window)
+                ) @ self._features.T
         best = np.arctan2(sums[:, 1], sums[:, 0])
         total = np.maximum(sums[:, 4], 1e-300)
         log_r = sums[:, 2] / total
