@@ -6,10 +6,11 @@ import math
 
 import numpy as np
 import pytest
-from sim_helpers import angle_diff_deg, make_world, run
 
 from robotd.hal.bundle import Outcome
 from sim_hal.layout import ROOM
+
+from sim_helpers import angle_diff_deg, make_world, run
 
 R = 0.12  # the robot's radius
 HALF = 0.10  # half the box's side

@@ -7,12 +7,13 @@ import math
 import cv2
 import numpy as np
 import pytest
-from sim_helpers import make_world, run
 
 from robotd.config import ColourConfig, VisionConfig
 from robotd.hal.camera_model import PinholeCamera
 from sim_hal.render import Renderer, RenderParams
 from sim_hal.world import World, WorldParams
+
+from sim_helpers import make_world, run
 
 OBJECTS = VisionConfig().objects
 

@@ -6,13 +6,14 @@ import json
 import math
 
 import pytest
-from sim_helpers import make_world, run
 
 from robotd.errors import HalError
 from robotd.hal.bundle import Outcome
 from sim_hal.errors import SimInputError
 from sim_hal.layout import RANDOM_BOX_REGION, RANDOM_ROBOT_REGION, START_POSES
 from sim_hal.world import World, WorldParams
+
+from sim_helpers import make_world, run
 
 
 def _drive_pattern(world: World) -> list[tuple[float, ...]]:

@@ -6,10 +6,11 @@ from collections.abc import Iterator
 
 import pytest
 import zmq
-from tlm_helpers import make_publisher
 
 from robotd.clock import SimClock
 from robotd.telemetry import TelemetryPublisher
+
+from tlm_helpers import make_publisher
 
 
 @pytest.fixture

@@ -15,12 +15,13 @@ import pytest
 import zmq
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from tlm_helpers import collect, join, subscribe
 
 from robotd.config import ControlConfig
 from robotd.control import ControlClient, ControlError, ControlServer, Param, request
 from robotd.errors import RobotdError
 from robotd.telemetry_schema import TOPICS, example_fields
+
+from tlm_helpers import collect, join, subscribe
 
 
 class Serving:

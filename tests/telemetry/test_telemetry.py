@@ -13,12 +13,13 @@ import msgpack
 import numpy as np
 import pytest
 import zmq
-from tlm_helpers import collect, drain, join, make_publisher, subscribe
 
 from robotd.config import TelemetryConfig
 from robotd.errors import RobotdError
 from robotd.telemetry import EVENT_BURST_MAX, EVENT_QUEUE_MAX, TelemetryPublisher
 from robotd.telemetry_schema import SCHEMA_VERSION, TOPICS, check_message, example_fields
+
+from tlm_helpers import collect, drain, join, make_publisher, subscribe
 
 
 def test_a_real_sub_socket_receives_every_topic_as_documented(publisher, clock, zctx):

@@ -15,12 +15,13 @@ import time
 import msgpack
 import pytest
 import zmq
-from tlm_helpers import make_publisher
 
 from robotd.clock import SimClock
 from robotd.telemetry_record import RecordingReader, RecordingWriter
 from robotd.telemetry_schema import TOPICS, example_fields
 from robotd.watch_view import FleetView, json_line, to_jsonable
+
+from tlm_helpers import make_publisher
 
 PROCESS_TIMEOUT_S = 20.0
 

@@ -1,0 +1,81 @@
+"""``robotd run`` as a real subprocess: fast runs, shutdown, bad input."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from robotd.persist import read_file
+
+from daemon_helpers import clean_env, running_daemon
+
+
+def run_fast(tmp_path: Path, *args: str, ticks: int = 300) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "robotd", "run", "--hal", "sim://pbig?seed=2", "--fast",
+         "--ticks", str(ticks), "--state-dir", str(tmp_path / "state"),
+         "--telemetry", "tcp://127.0.0.1:*", "--control", "tcp://127.0.0.1:*", *args],
+        capture_output=True, text=True, env=clean_env(), timeout=120)
+
+
+def test_fast_run_exits_0_after_n_ticks_and_saves_what_it_learned(tmp_path: Path) -> None:
+    result = run_fast(tmp_path, "--seed", "3", ticks=600)
+    assert result.returncode == 0, result.stderr
+    assert "stopped after 600 ticks" in result.stderr
+    tables = read_file(tmp_path / "state" / "tables.rbt").tables
+    assert {"move-to-the-position", "turn", "push", "plan"} <= set(tables.tables)
+    assert set(tables.plan) == {"box-pushing", "battery-charging"}
+    learned = sum(len(t["q"]) for name, t in tables.tables.items() if name != "plan")
+    assert learned > 0  # 60 s of simulated learning leaves some tuples
+
+
+def test_a_second_run_starts_from_the_saved_tables(tmp_path: Path) -> None:
+    assert run_fast(tmp_path, ticks=400).returncode == 0
+    first = read_file(tmp_path / "state" / "tables.rbt")
+    assert run_fast(tmp_path, ticks=400).returncode == 0
+    second = read_file(tmp_path / "state" / "tables.rbt")
+    assert second.header.generation > first.header.generation
+    before = first.tables.tables["move-to-the-position"]["counters"]
+    after = second.tables.tables["move-to-the-position"]["counters"]
+    assert after["n_steps"] >= before["n_steps"]
+
+
+def test_a_corrupt_tables_file_is_moved_aside_and_the_backup_used(tmp_path: Path) -> None:
+    assert run_fast(tmp_path, ticks=300).returncode == 0
+    assert run_fast(tmp_path, ticks=300).returncode == 0  # now there is a .prev
+    main = tmp_path / "state" / "tables.rbt"
+    damaged = bytearray(main.read_bytes())
+    damaged[len(damaged) // 2] ^= 0xFF
+    main.write_bytes(bytes(damaged))
+    result = run_fast(tmp_path, ticks=50)
+    assert result.returncode == 0, result.stderr
+    assert "previous generation" in result.stderr
+    aside = [p for p in (tmp_path / "state").iterdir() if "corrupt" in p.name]
+    assert len(aside) == 1 and aside[0].read_bytes() == bytes(damaged)
+
+
+def test_an_unusable_state_dir_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    result = subprocess.run(
+        [sys.executable, "-m", "robotd", "run", "--hal", "sim://pbig", "--fast", "--ticks", "1",
+         "--state-dir", str(blocker / "state")], capture_output=True, text=True,
+        env=clean_env(), timeout=60)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert lines[-1].startswith("robotd: error: ") and "Traceback" not in result.stderr
+
+
+def test_a_bad_hal_url_is_one_line_and_exit_2(tmp_path: Path) -> None:
+    result = run_fast(tmp_path, "--hal", "sim://pbig?seed=banana", ticks=1)
+    assert result.returncode == 2
+    assert "seed='banana' is not an integer" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_sigint_stops_cleanly_too(tmp_path: Path) -> None:
+    with running_daemon(tmp_path) as daemon:
+        code, took_s = daemon.stop(signal.SIGINT)
+    assert code == 0 and took_s < 2.0
