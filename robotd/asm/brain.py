@@ -216,6 +216,13 @@ class AsmBrain:
         if self.episodic:
             self.layer.begin_episode()
 
+    def commit_episode(self) -> None:
+        """Keep what the episode in progress has taught so far (a shutdown is no escape)."""
+        for pattern in self.patterns.values():
+            pattern.end_episode(True)
+            if self.episodic:
+                pattern.begin_episode()
+
     def reset(self) -> None:
         """Forget the episode in progress (not what was learned)."""
         self.layer.reset()
@@ -264,7 +271,10 @@ class AsmBrain:
             tables = state.get("tables", {})
             for name, pattern in self.learned_patterns().items():
                 if name in tables:
+                    pattern.end_episode(True)  # a learner loads only between episodes
                     pattern.learner.load_state_dict(tables[name])
+                    if self.episodic:
+                        pattern.begin_episode()
             if "plan" in tables:
                 self.plan_learner.learner.load_state_dict(tables["plan"])
             trees = state.get("plan", {})

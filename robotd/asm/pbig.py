@@ -1,9 +1,7 @@
-"""The action patterns of the push-box-into-goal task, and of battery charging.
+"""The action patterns of the push-box-into-goal task (charging's are in asm.charge).
 
 Four patterns for PBIG (paper IV.D): ``search`` (hand-designed, :mod:`robotd.asm.search`),
 and ``move-to-the-position``, ``turn`` and ``push``, learned (or hand-coded, for comparison).
-Two more for the charging task of IV.E, hand-coded (the plan experiment assumes its action
-patterns learned): ``search-charger`` and ``approach-charger``, ``dock``.
 
 The learned patterns read the sensory state ``(gamma, delta, box band)``: the box's and the
 goal's bearing states (11 each, as the paper's Fig. 7; -1 when not known) and the box's
@@ -17,8 +15,6 @@ pattern                    reward state
 ``turn``                   facing: in position with the box straight ahead (``facing``)
 ``push``                   the box is in the goal (``box_in_goal``)
 ``search``                 the box and the goal are both known
-``approach-charger``       the charger at touching distance, or charging
-``dock``                   charged (it creeps onto the dock, then keeps still)
 =========================  =========================================================
 
 The hand-coded rules map the same discrete states to actions, case by case, through each
@@ -28,8 +24,9 @@ state's representative bearing (the middle of its sector).
 from __future__ import annotations
 
 from collections.abc import Hashable
-from typing import cast
+from typing import Any, cast
 
+from robotd.asm.charge import charge_patterns
 from robotd.asm.filters import PbigGeometry
 from robotd.asm.pattern import ActionPattern, HandPattern, LearnedPattern
 from robotd.asm.percept import Percept
@@ -52,14 +49,6 @@ def pbig_state(p: Percept) -> tuple[int, int, int]:
     band = p.band("box")
     return (UNKNOWN_INDEX if gamma is None else gamma,
             UNKNOWN_INDEX if delta is None else delta,
-            UNKNOWN_INDEX if band is None else band)
-
-
-def charger_state(p: Percept) -> tuple[int, int]:
-    """``(charger bearing state, charger band)``, -1 for what is not known."""
-    bearing = p.bearing_state("charger")
-    band = p.band("charger")
-    return (UNKNOWN_INDEX if bearing is None else bearing,
             UNKNOWN_INDEX if band is None else band)
 
 
@@ -126,22 +115,6 @@ class SteeringRules:
         goal = box if delta == UNKNOWN_INDEX else self.angle(delta)
         return self.steer(box - 0.7 * (goal - box), fine=True)
 
-    def approach(self, p: Percept, state: Hashable) -> str:
-        """Head for the charger."""
-        bearing = cast(tuple[int, ...], state)[0]
-        if bearing == UNKNOWN_INDEX:
-            return "turnL"
-        return self.steer(self.angle(bearing))
-
-    def dock(self, p: Percept, state: Hashable) -> str:
-        """Creep onto the dock, straight at the charger; keep still while charging."""
-        if p.charging:
-            return "stop"
-        bearing = cast(tuple[int, ...], state)[0]
-        if bearing == UNKNOWN_INDEX:
-            return "moveF"
-        return self.steer(self.angle(bearing), fine=True)
-
 
 def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: float,
                    pan_max_deg: float, tilt_deg: float,
@@ -149,8 +122,9 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
     """Every action pattern by name; ``learners`` None means hand-coded PBIG patterns."""
     geo = PbigGeometry(config)
     rules = SteeringRules(bearings)
-    search_kw = {"pan_min_deg": pan_min_deg, "pan_max_deg": pan_max_deg, "tilt_deg": tilt_deg,
-                 "pan_speed_deg_s": config.search_pan_speed_deg_s}
+    search_kw: dict[str, Any] = {"pan_min_deg": pan_min_deg, "pan_max_deg": pan_max_deg,
+                                 "tilt_deg": tilt_deg,
+                                 "pan_speed_deg_s": config.search_pan_speed_deg_s}
     reward = {
         "move-to-the-position": geo.aligned,
         "turn": geo.facing,
@@ -162,15 +136,8 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
         "push": rules.push,
     }
     patterns: dict[str, ActionPattern] = {
-        "search": SearchPattern("search", ("box", "goal"), **search_kw),  # type: ignore[arg-type]
-        "search-charger": SearchPattern("search-charger", ("charger",),
-                                        **search_kw),  # type: ignore[arg-type]
-        "approach-charger": HandPattern(
-            "approach-charger", charger_state,
-            lambda p: p.charging or (p.known("charger") and p.band("charger") == 0),
-            rules.approach),
-        "dock": HandPattern("dock", charger_state,
-                            lambda p: p.battery >= config.charged_fraction, rules.dock),
+        "search": SearchPattern("search", ("box", "goal"), **search_kw),
+        **charge_patterns(config, rules, search_kw),
     }
     for name in LEARNED_PBIG:
         if learners is None:
