@@ -17,7 +17,7 @@ def test_importing_the_package_loads_neither_opencv_nor_numpy() -> None:
 
 
 def test_the_lazy_names_resolve() -> None:
-    import robotd.vision as vision
+    from robotd import vision
 
     assert vision.ObjectExtractor.__name__ == "ObjectExtractor"
     assert vision.LogicalSensors.__name__ == "LogicalSensors"
