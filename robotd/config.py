@@ -335,11 +335,12 @@ def _default_primitives() -> dict[str, PrimitiveActionConfig]:
         "moveF": PrimitiveActionConfig(200.0, 200.0),
         "moveFFL": PrimitiveActionConfig(150.0, 200.0),
         "moveFFR": PrimitiveActionConfig(200.0, 150.0),
-        "moveFL": PrimitiveActionConfig(80.0, 200.0),
-        "moveFR": PrimitiveActionConfig(200.0, 80.0),
+        "moveFL": PrimitiveActionConfig(60.0, 200.0),
+        "moveFR": PrimitiveActionConfig(200.0, 60.0),
         "moveB": PrimitiveActionConfig(-150.0, -150.0),
-        "turnL": PrimitiveActionConfig(-100.0, 100.0),
-        "turnR": PrimitiveActionConfig(100.0, -100.0),
+        # 14 deg per step on the spot: about one bearing state near straight ahead
+        "turnL": PrimitiveActionConfig(-50.0, 50.0),
+        "turnR": PrimitiveActionConfig(50.0, -50.0),
     }
 
 
@@ -407,7 +408,7 @@ class AsmConfig:
 
     plan: Literal["designed", "pbig", "innate"] = "designed"  # the starting plan (asm/plans.py)
     align_tol_deg: float = 8.0
-    face_tol_deg: float = 6.0
+    face_tol_deg: float = 8.0
     position_distance_m: float = 0.7
     pattern_step_limit: int = 60  # primitive actions before a pattern gives up (failure)
     gaze_dwell_s: float = 0.6  # how long the head looks at one object before the other

@@ -1,0 +1,176 @@
+"""The action pattern layer: primitives held for their duration, rewards, learning, giving up."""
+
+from __future__ import annotations
+
+import msgpack
+import pytest
+
+from robotd.asm.filters import PbigGeometry, pbig_filters
+from robotd.asm.gaze import GazeController
+from robotd.asm.layer import ActionPatternLayer, PatternStatus
+from robotd.asm.pattern import HandPattern, LearnedPattern
+from robotd.asm.pbig import SteeringRules, build_patterns, pbig_state
+from robotd.asm.primitives import PrimitiveSet
+from robotd.asm.search import SearchPattern
+from robotd.config import ActionsConfig, AsmConfig
+from robotd.learn import SPQL
+
+from asm_helpers import BANDS, BEARINGS, percept
+
+PRIMITIVES = PrimitiveSet.from_config(ActionsConfig())
+GEO = PbigGeometry(AsmConfig())
+
+
+def make_layer(patterns, *, learning: bool = True, step_limit: int = 5) -> ActionPatternLayer:
+    gaze = GazeController(pan_min_deg=-90, pan_max_deg=90, tilt_deg=-20, dwell_s=0.6)
+    return ActionPatternLayer(PRIMITIVES, patterns, gaze, learning=learning,
+                              step_limit=step_limit)
+
+
+def test_primitives_follow_the_config_order_and_validate() -> None:
+    assert PRIMITIVES.names[0] == "moveF"
+    assert PRIMITIVES.has("turnL") and not PRIMITIVES.has("fly")
+    with pytest.raises(KeyError, match="no primitive action 'fly'"):
+        PRIMITIVES.index("fly")
+    assert PRIMITIVES.signature()["moveF"] == [200.0, 200.0, 0.5]
+
+
+def test_a_primitive_is_held_for_its_duration_then_a_new_one_is_chosen() -> None:
+    choices = iter(["turnL", "moveF", "moveF"])
+    pattern = HandPattern("p", lambda p: 0, lambda p: False, lambda p, s: next(choices))
+    layer = make_layer({"p": pattern})
+    layer.fire("p", percept(0.0))
+    first = layer.tick(percept(0.0))
+    assert first.boundary and first.command.action == "turnL"
+    assert first.command.left_mm_s < 0 < first.command.right_mm_s
+    held = layer.tick(percept(0.3))
+    assert not held.boundary and held.command.action == "turnL"
+    assert layer.tick(percept(0.5)).command.action == "moveF"
+    assert layer.steps["p"] == 2
+
+
+def test_reaching_the_reward_state_rewards_the_last_tuple_and_stops() -> None:
+    learner = SPQL(n_actions=len(PRIMITIVES), seed=0)
+    reached = {"now": False}
+    pattern = LearnedPattern("p", lambda p: "s" if not reached["now"] else "g",
+                             lambda p: reached["now"], learner)
+    layer = make_layer({"p": pattern})
+    layer.fire("p", percept(0.0))
+    layer.tick(percept(0.0))
+    reached["now"] = True
+    out = layer.tick(percept(0.6))
+    assert out.status is PatternStatus.REACHED
+    assert out.command.action == "stop" and out.command.left_mm_s == 0
+    assert learner.n_steps == 1 and max(learner.q_values("s")) > 0
+    assert layer.rewards["p"] == 1
+
+
+def test_run_mode_does_not_learn_and_takes_the_most_reliable_tuple() -> None:
+    learner = SPQL(n_actions=len(PRIMITIVES), seed=0)
+    for _ in range(5):
+        learner.update("s", PRIMITIVES.index("turnR"), 1.0, "g", True)
+    pattern = LearnedPattern("p", lambda p: "s", lambda p: False, learner)
+    layer = make_layer({"p": pattern}, learning=False)
+    layer.fire("p", percept(0.0))
+    for t in range(4):
+        assert layer.tick(percept(t * 0.5)).command.action == "turnR"
+    assert learner.n_steps == 5
+
+
+def test_a_pattern_gives_up_after_its_step_limit() -> None:
+    pattern = HandPattern("p", lambda p: 0, lambda p: False, lambda p, s: "moveF")
+    layer = make_layer({"p": pattern}, step_limit=3)
+    layer.fire("p", percept(0.0))
+    statuses = [layer.tick(percept(t * 0.5)).status for t in range(5)]
+    assert statuses[:3] == [PatternStatus.RUNNING] * 3
+    assert statuses[3] is PatternStatus.GAVE_UP
+    assert layer.steps["p"] == 3
+
+
+def test_an_escaped_trial_is_rolled_back() -> None:
+    learner = SPQL(n_actions=len(PRIMITIVES), seed=0)
+    pattern = LearnedPattern("p", lambda p: "s", lambda p: False, learner)
+    layer = make_layer({"p": pattern})
+    layer.begin_episode()
+    layer.fire("p", percept(0.0))
+    for t in range(4):
+        layer.tick(percept(t * 0.5))
+    assert len(learner) > 0
+    layer.end_episode(keep=False)
+    assert len(learner) == 0 and learner.n_discarded == 1
+
+
+def test_search_sweeps_the_head_and_stands_still_then_turns() -> None:
+    search = SearchPattern("search", ("box", "goal"), pan_min_deg=-90, pan_max_deg=90,
+                           tilt_deg=-20, pan_speed_deg_s=120, turn_steps=2)
+    layer = make_layer({"search": search}, step_limit=100)
+    layer.fire("search", percept(0.0))
+    pans = []
+    actions = []
+    for t in range(60):
+        out = layer.tick(percept(t * 0.1))
+        pans.append(out.command.pan_deg)
+        actions.append(out.command.action)
+    # sampled every 0.1 s at 120 deg/s: within one 12 deg step of each limit
+    assert max(pans) == pytest.approx(90, abs=12) and min(pans) == pytest.approx(-90, abs=12)
+    assert actions[0] == "stop" and "turnL" in actions
+    found = percept(6.0, box=(10.0, 1.0), goal=(-20.0, 2.0))
+    assert search.reached(found)
+    assert layer.tick(found).status is PatternStatus.REACHED
+
+
+def test_gaze_alternates_between_the_objects_it_is_given() -> None:
+    gaze = GazeController(pan_min_deg=-90, pan_max_deg=90, tilt_deg=-20, dwell_s=0.6)
+    p = percept(0.0, box=(30.0, 1.0), goal=(-120.0, 2.0))
+    assert gaze.head(p, ("box", "goal")) == (30.0, -20)
+    later = percept(0.7, box=(30.0, 1.0), goal=(-120.0, 2.0))
+    assert gaze.head(later, ("box", "goal")) == (-90.0, -20)  # clamped to the head's range
+
+
+def test_pbig_geometry_and_filters() -> None:
+    filters = pbig_filters(AsmConfig())
+
+    def released(p) -> list[str]:
+        return [n for n, f in filters.items() if f.value(p) >= f.threshold]
+
+    assert released(percept(box=(None, None), goal=(5.0, 2.0))) == ["objects_lost"]
+    assert released(percept(box=(40.0, 0.5), goal=(-10.0, 1.5))) == ["box_seen"]
+    assert released(percept(box=(30.0, 0.5), goal=(33.0, 1.5))) == ["in_position"]
+    assert released(percept(box=(2.0, 0.4), goal=(-1.0, 1.5))) == ["facing"]
+    assert released(percept(box=(2.0, 0.2), goal=(-1.0, 1.5), box_in_goal=True)) == [
+        "box_in_goal"]
+    # the box behind the goal is not "in position"
+    assert not GEO.aligned(percept(box=(2.0, 2.0), goal=(1.0, 1.0)))
+
+
+def test_pbig_state_is_plain_and_marks_unknowns() -> None:
+    state = pbig_state(percept(box=(0.0, 0.2), goal=(None, None)))
+    assert state == (BEARINGS.centre_index, -1, BANDS.index(0.2))
+    assert msgpack.unpackb(msgpack.packb(state)) == list(state)
+
+
+def test_hand_rules_turn_toward_the_box_and_circle_to_get_behind_it() -> None:
+    rules = SteeringRules(BEARINGS)
+    left = percept(box=(25.0, 0.5), goal=(28.0, 1.5))
+    assert rules.turn(left, pbig_state(left)) == "turnL"
+    right = percept(box=(-25.0, 0.5), goal=(-28.0, 1.5))
+    assert rules.turn(right, pbig_state(right)) == "turnR"
+    # goal left of the box: the robot must move right to get onto the goal-box line
+    p = percept(box=(0.0, 0.5), goal=(40.0, 1.5))
+    assert rules.move_to_position(p, pbig_state(p)) in ("moveFR", "turnR", "moveFFR")
+    p = percept(box=(0.0, 0.5), goal=(-40.0, 1.5))
+    assert rules.move_to_position(p, pbig_state(p)) in ("moveFL", "turnL", "moveFFL")
+    straight = percept(box=(0.0, 0.3), goal=(0.0, 1.5))
+    assert rules.push(straight, pbig_state(straight)) == "moveF"
+
+
+def test_build_patterns_hand_or_learned() -> None:
+    hand = build_patterns(AsmConfig(), BEARINGS, pan_min_deg=-90, pan_max_deg=90, tilt_deg=-20,
+                          learners=None)
+    assert not any(p.learned for p in hand.values())
+    learners = {n: SPQL(n_actions=len(PRIMITIVES), seed=i)
+                for i, n in enumerate(("move-to-the-position", "turn", "push"))}
+    learned = build_patterns(AsmConfig(), BEARINGS, pan_min_deg=-90, pan_max_deg=90,
+                             tilt_deg=-20, learners=learners)
+    assert {n for n, p in learned.items() if p.learned} == set(learners)
+    assert {"search", "search-charger", "approach-charger", "dock"} <= set(learned)
