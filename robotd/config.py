@@ -331,13 +331,14 @@ class PrimitiveActionConfig:
 
 def _default_primitives() -> dict[str, PrimitiveActionConfig]:
     # The paper's Fig. 8a naming: F forward, L/R left/right; FFL = forward, a little left.
+    # No backward move: the camera cannot see where the robot would go (a real robot's
+    # learner should not be able to back out of the playground blind).
     return {
         "moveF": PrimitiveActionConfig(200.0, 200.0),
         "moveFFL": PrimitiveActionConfig(150.0, 200.0),
         "moveFFR": PrimitiveActionConfig(200.0, 150.0),
         "moveFL": PrimitiveActionConfig(60.0, 200.0),
         "moveFR": PrimitiveActionConfig(200.0, 60.0),
-        "moveB": PrimitiveActionConfig(-150.0, -150.0),
         # 14 deg per step on the spot: about one bearing state near straight ahead
         "turnL": PrimitiveActionConfig(-50.0, 50.0),
         "turnR": PrimitiveActionConfig(50.0, -50.0),

@@ -104,13 +104,15 @@ DOCK = Rect(1.70, 0.35, 2.0, 0.75)
 DOCK_PANEL = Panel("dock", "east", (-1.0, 0.0), 2.0, 0.40, 0.70, 0.04, 0.28)
 DOCK_MAX_HEADING_ERROR_DEG = 35.0  # how far from facing east the robot may be and still charge
 
-# The paper's two initial positions of Fig. 9 (robot in the south half, box in the middle):
-# 1: the robot on the centre line facing north, the box straight ahead between it and the goal;
-# 2: the robot in the south-east quarter facing north-west, the box left of the centre line, so
-#    the robot has to find the box and walk around it before it can push it to the goal.
+# The paper's two initial positions of Fig. 9 (robot in the south half, box in the middle),
+# mirror images of each other: the robot stands off to one side behind the box, facing it,
+# so it has to walk onto the goal-box line before it can turn and push.  Both are 0.6 m from
+# the open south side, so that an escape takes some wandering, as in the paper.
+# 1: the robot south-west of the box, facing north-east;
+# 2: the robot south-east of the box, facing north-west.
 START_POSES: dict[int, StartPose] = {
-    1: StartPose(1.00, 0.40, 90.0, 1.00, 1.00, 0.0),
-    2: StartPose(1.55, 0.35, 135.0, 0.70, 1.05, 20.0),
+    1: StartPose(0.55, 0.60, 60.0, 1.00, 1.05, 0.0),
+    2: StartPose(1.45, 0.60, 120.0, 1.00, 1.05, 0.0),
 }
 RANDOM_START = 0
 # Random starts (start=0) draw the robot in this region (south half) and the box in the middle.

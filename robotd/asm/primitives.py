@@ -1,7 +1,7 @@
 """The primitive motor actions of the action pattern layer (the paper's Fig. 8a).
 
 Names follow the paper: ``moveF`` forward, ``moveFFL`` forward and a little left, ``moveFL``
-forward-left, ``turnL``/``turnR`` on the spot, ``moveB`` back.  Each is a pair of wheel speeds
+forward-left, ``turnL``/``turnR`` on the spot.  Each is a pair of wheel speeds
 held for a duration; the set, the speeds and the durations come from ``[actions.primitives]``
 in the config (defaults in robotd/config.py, documented in docs/asm.md).  The learned action
 patterns choose among all of them by index; ``stop`` is an extra, internal action for the

@@ -8,6 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import sim_hal.gym as pbig
+from robotd.config import ActionsConfig
 from robotd.errors import HalError
 
 
@@ -25,7 +26,7 @@ def test_registration_spaces_and_time_limit() -> None:
     spec = gymnasium.spec(pbig.ENV_ID)
     assert spec.max_episode_steps == pbig.MAX_EPISODE_STEPS
     env = gymnasium.make(pbig.ENV_ID, obs="state", max_episode_steps=3)
-    assert env.action_space == gymnasium.spaces.Discrete(8)
+    assert env.action_space == gymnasium.spaces.Discrete(len(ActionsConfig().primitives))
     assert env.unwrapped.action_names[:2] == ("moveF", "moveFFL")  # type: ignore[attr-defined]
     assert env.observation_space.shape == (len(pbig.STATE_NAMES),)
     env.reset(seed=0)

@@ -115,7 +115,7 @@ def test_acceleration_is_limited() -> None:
 
 
 def test_a_pushed_box_moves_with_the_robot_and_stops_at_the_wall() -> None:
-    world = make_world()  # start 1: robot (1.0, 0.4) facing north, box (1.0, 1.0)
+    world = make_world(robot_pose=(1.0, 0.4, 90.0), box_pose=(1.0, 1.0, 0.0))  # box ahead
     run(world, 2.5, 200.0, 200.0)
     robot, box = world.robot_pose(), world.box_pose()
     assert world.pushing_box
