@@ -40,6 +40,9 @@ from robotd.vision.geometry import HeadGeometry
 # How many of the largest raw components are tried when opening shrinks the first below the
 # minimum area (a cloud of speckle that happened to touch): beyond three it is noise anyway.
 _CANDIDATES = 3
+# A blob filling at least this share of its bounding box is compact (a face, a panel, a
+# cube's silhouette: 0.7..1); below, spurs or speckle may bias its centroid and it is opened.
+_COMPACT = 0.6
 # Blobs cut by the left or right border have their centroid pulled towards the image centre:
 # a far less precise bearing (the filter widens its sigma by 1 / sqrt(confidence)).
 _BORDER_CONFIDENCE = 0.1
@@ -231,38 +234,38 @@ class ObjectExtractor:
     def _label_region(self, mask: npt.NDArray[np.uint8], labels: npt.NDArray[np.int32],
                       min_area_px: int, rx: int, ry: int) -> _Blob | None:
         rh, rw = labels.shape
-        count, _, cc_stats, centroids = cv2.connectedComponentsWithStats(
+        count, _, cc_stats, cc_centroids = cv2.connectedComponentsWithStats(
             mask[ry:ry + rh, rx:rx + rw], labels=labels, connectivity=8, ltype=cv2.CV_32S)
-        stats = cast("npt.NDArray[np.int32]", cc_stats)
         if count <= 1:
             return None
-        areas = stats[1:, cv2.CC_STAT_AREA]
-        if self.vision.cleanup != "roi" or self._kernel is None:
-            best = int(np.argmax(areas))
-            area = int(areas[best])
+        # Plain lists: a few components, and numpy's per-call cost exceeds the arithmetic.
+        stats: list[list[int]] = cast("npt.NDArray[np.int32]", cc_stats)[1:].tolist()
+        centroids: list[list[float]] = cast("npt.NDArray[np.float64]", cc_centroids)[1:].tolist()
+        order = sorted(range(count - 1), key=lambda k: -stats[k][4])[:_CANDIDATES]
+        opening = self.vision.cleanup == "roi" and self._kernel is not None
+        for k in order:
+            x, y, w, h, area = stats[k]
             if area < min_area_px:
                 return None
-            x, y, w, h = (int(v) for v in stats[best + 1, :4])
-            u, v = centroids[best + 1]
+            fill = area / float(w * h)
             bbox = (rx + x, ry + y, w, h)
-            return _Blob(area, rx + float(u), ry + float(v), bbox, area / float(w * h),
-                         *_extent(stats, min_area_px, bbox, rx, ry))
-        # Largest first; only the few that could pass the minimum are worth opening.
-        order = np.argsort(areas)[::-1][:_CANDIDATES]
-        for index in order:
-            if int(areas[index]) < min_area_px:
-                return None
-            blob = self._opened_blob(labels, int(index) + 1, stat=stats[index + 1],
-                                     min_area_px=min_area_px, rx=rx, ry=ry)
-            if blob is not None:
-                base, top = _extent(stats, min_area_px, blob.bbox_px, rx, ry)
-                return _Blob(blob.area_px, blob.u_px, blob.v_px, blob.bbox_px, blob.fill,
-                             max(base, blob.base_px), min(top, blob.top_px))
+            if opening and fill < _COMPACT:
+                # Spurs, attached speckle or a ragged edge: open the blob's own region.
+                opened = self._opened_blob(labels, k + 1, stat=stats[k],
+                                           min_area_px=min_area_px, rx=rx, ry=ry)
+                if opened is None:
+                    continue  # a cloud of speckle: the next largest may be the object
+                blob = opened
+            else:
+                u, v = centroids[k]
+                blob = _Blob(area, rx + u, ry + v, bbox, fill, ry + y + h, ry + y)
+            base, top = _extent(stats, min_area_px, blob.bbox_px, rx, ry)
+            return _Blob(blob.area_px, blob.u_px, blob.v_px, blob.bbox_px, blob.fill,
+                         max(base, blob.base_px), min(top, blob.top_px))
         return None
 
     def _opened_blob(self, labels: npt.NDArray[np.int32], label: int, *,
-                     stat: npt.NDArray[np.int32], min_area_px: int, rx: int, ry: int
-                     ) -> _Blob | None:
+                     stat: list[int], min_area_px: int, rx: int, ry: int) -> _Blob | None:
         """Open the region of one component and measure what is left of it.
 
         ``labels`` covers the frame region at (rx, ry); the result is in frame coordinates.
@@ -333,7 +336,7 @@ class ObjectExtractor:
         return self.camera.focal_px * colour.size_m / math.sqrt(blob.area_px)
 
 
-def _extent(stats: npt.NDArray[np.int32], min_area_px: int, bbox: tuple[int, int, int, int],
+def _extent(stats: list[list[int]], min_area_px: int, bbox: tuple[int, int, int, int],
             rx: int, ry: int) -> tuple[int, int]:
     """(row below the lowest, top row of the highest) part over or under ``bbox``.
 
@@ -342,14 +345,12 @@ def _extent(stats: npt.NDArray[np.int32], min_area_px: int, bbox: tuple[int, int
     than the minimum area are speckle and do not count.
     """
     x, y, w, h = bbox
-    left = stats[1:, 0] + rx
-    right = left + stats[1:, 2]
-    parts = (stats[1:, 4] >= min_area_px) & (left < x + w) & (right > x)
-    if not parts.any():
-        return y + h, y
-    tops = stats[1:, 1][parts] + ry
-    bottoms = tops + stats[1:, 3][parts]
-    return max(int(bottoms.max()), y + h), min(int(tops.min()), y)
+    base, top = y + h, y
+    for px, py, pw, ph, area in stats:
+        if area >= min_area_px and rx + px < x + w and rx + px + pw > x:
+            base = max(base, ry + py + ph)
+            top = min(top, ry + py)
+    return base, top
 
 
 def wrap_deg(angle_deg: float) -> float:
