@@ -8,13 +8,14 @@ light intensity ... the center of gravity is mapped to a relative object angle a
 2. per object one ``inRange`` into its own mask (two and an OR for a hue range that wraps
    around 180, as red does);
 3. clean-up (``VisionConfig.cleanup``, see docs/vision.md for the measurements behind the
-   default): ``"roi"`` labels the raw mask and opens only the bounding box of the largest
-   candidate blobs; ``"frame"`` opens the whole mask first; ``"none"`` keeps ``min_area_px``
-   as the only guard against speckle;
-4. ``connectedComponentsWithStats``; the largest component of at least ``min_area_px``
-   (after the opening) is the object; its centre of gravity gives the bearing (the full ray
-   through the tilted camera, plus the pan angle), the bottom of its base the distance (the
-   floor point under it), or, when the base is out of the picture, its area does.
+   default): ``"roi"`` labels the raw mask and opens only the region of a ragged candidate
+   blob (a compact one is taken as it is); ``"frame"`` opens the whole mask first; ``"none"``
+   keeps ``min_area_px`` as the only guard against speckle;
+4. ``connectedComponentsWithStats`` on the bounding box of the mask's pixels; the largest
+   component of at least ``min_area_px`` (after the opening) is the object; its centre of
+   gravity gives the bearing (the full ray through the tilted camera, plus the pan angle),
+   the bottom of its base the distance (the floor point under it), or, when the base is out
+   of the picture, its top edge or its area does.
 
 Every frame-sized array is allocated once per image size; a call allocates only the small
 per-blob results OpenCV returns.  The masks of the last frame stay readable through
