@@ -213,11 +213,12 @@ class PolarBeliefs:
         fb = np.degrees(np.arctan2(y, x)) / self.cell_deg + self._zero_sector
         j0f = np.floor(fb)
         a = fb - j0f
-        j0 = j0f.astype(np.int64) % self.sectors
+        # np.intp, not int64: bincount refuses int64 indices on the robot's 32-bit i386.
+        j0 = j0f.astype(np.intp) % self.sectors
         j1 = (j0 + 1) % self.sectors
         log_r = np.log(np.maximum(np.hypot(x, y), 1e-6))
         fr = np.clip((log_r - self._log_r0) / self._dlog, 0.0, self.rings - 1.0)
-        i0 = np.minimum(np.floor(fr).astype(np.int64), self.rings - 2)
+        i0 = np.minimum(np.floor(fr).astype(np.intp), self.rings - 2)
         b = fr - i0
         i1 = i0 + 1
         idx = np.stack([i0 * self.sectors + j0, i0 * self.sectors + j1,
@@ -381,7 +382,7 @@ class PolarBeliefs:
         fb = self.cell_bearings_deg() / self.cell_deg + self._zero_sector
         j0f = np.floor(fb)
         a = fb - j0f
-        j0 = j0f.astype(np.int64) % self.sectors
+        j0 = j0f.astype(np.intp) % self.sectors
         j1 = (j0 + 1) % self.sectors
         index = np.concatenate([j0[None, :] + self._offsets_b, j1[None, :] + self._offsets_b],
                                axis=1)
