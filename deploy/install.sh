@@ -24,7 +24,10 @@ done
 
 if [ "$use_apt" = 1 ]; then
   export DEBIAN_FRONTEND=noninteractive
+  # python3-wheel: bookworm's setuptools 66 needs it to build robotd's wheel without build
+  # isolation; adduser: the service user below (not in a minimal Debian).
   apt-get install -y --no-install-recommends python3 python3-venv python3-setuptools \
+    python3-wheel adduser \
     python3-numpy python3-opencv python3-zmq python3-serial python3-msgpack python3-systemd
 fi
 
@@ -37,6 +40,7 @@ ln -sf "$prefix/bin/robotd" /usr/local/bin/robotd
 
 # The service user: static, in the groups that own the tty and the camera.
 if ! getent passwd robotd >/dev/null; then
+  mkdir -p /var/lib/robotd  # its home (owner and mode are set below)
   adduser --system --group --home /var/lib/robotd --no-create-home robotd >/dev/null
 fi
 for group in dialout video; do
