@@ -208,7 +208,7 @@ def _default_objects() -> dict[str, ColourConfig]:
 class VisionConfig:
     """Colour segmentation: one HSV range per object label, and the clean-up of the masks.
 
-    ``cleanup``: ``"roi"`` opens only the region of each object's largest blob (cheap),
+    ``cleanup``: ``"roi"`` opens only the region of a ragged candidate blob (cheap),
     ``"frame"`` opens the whole mask before labelling, ``"none"`` relies on ``min_area_px``
     alone.  ``head_forward_mm`` is how far the pan axis stands ahead of the wheel axle's centre.
     """
@@ -415,12 +415,20 @@ class AsmConfig:
     gaze_dwell_s: float = 0.6  # how long the head looks at one object before the other
     search_pan_speed_deg_s: float = 120.0
     charged_fraction: float = 0.95  # the charging task is satisfied at this charge
-    # Eq. 1's drives and gains (see docs/asm.md for how they give hysteresis).
+    # The reactive plan layer: Eq. 1's drives and gains, Eq. 2, plan learning (III.B).
+    # docs/asm.md says why each value is what it is (the hysteresis it gives, the trials).
     push_drive: float = 0.5  # the constant internal state of box pushing
-    battery_drive_gain: float = 1.6  # the battery drive at an empty battery
-    battery_low_fraction: float = 0.1  # the charge at which the battery drive is at its gain
-    inhibition_gain: float = 0.6  # I_il between the SBMs of one level
-    feedback_weight: float = 0.2  # w_i, the weight of the best DBM's value
+    battery_drive_gain: float = 1.5  # the battery drive at battery_low_fraction and below
+    battery_low_fraction: float = 0.0  # the charge at which the battery drive is at its gain
+    inhibition_gain: float = 1.5  # I_il between the SBMs of one level (> 1: hysteresis)
+    feedback_weight: float = 0.1  # w_i, the weight of the best DBM's value
+    docked_gain: float = 0.4  # PF docked in the charging SBM: on the dock, stay till charged
+    satisfied_gain: float = 1.0  # a task's goal PF, subtracted: a satisfied task lets go
+    dbm_epsilon: float = 0.001  # Eq. 2's constant (the paper's example value)
+    dbm_threshold: float = 0.5  # reliability above which an LTM element becomes a DBM
+    repeat_limit: int = 3  # failure (iii): a DBM fired this often without the goal
+    explore_period_s: float = 6.0  # step 3: an explored PF/pattern pair runs this long
+    plan_epsilon: float = 0.1  # step 2: chance of a random pattern instead of the best
 
     def __post_init__(self) -> None:
         _check(0 < self.align_tol_deg <= 45, "align_tol_deg", self.align_tol_deg,
@@ -444,6 +452,19 @@ class AsmConfig:
                self.battery_low_fraction, "must be in [0, 1)")
         _check(0 <= self.feedback_weight < 1, "feedback_weight", self.feedback_weight,
                "must be in [0, 1) (the feedback loop must converge)")
+        for name in ("docked_gain", "satisfied_gain"):
+            value = getattr(self, name)
+            _check(0 <= value <= 10, name, value, "must be in [0, 10]")
+        _check(0 <= self.dbm_epsilon <= 0.1, "dbm_epsilon", self.dbm_epsilon,
+               "must be in [0, 0.1]")
+        _check(0 < self.dbm_threshold < 1, "dbm_threshold", self.dbm_threshold,
+               "must be in (0, 1) (a reliability)")
+        _check(1 <= self.repeat_limit <= 100, "repeat_limit", self.repeat_limit,
+               "must be in [1, 100]")
+        _check(0 < self.explore_period_s <= 600, "explore_period_s", self.explore_period_s,
+               "must be in (0, 600]")
+        _check(0 <= self.plan_epsilon <= 1, "plan_epsilon", self.plan_epsilon,
+               "must be in [0, 1]")
 
 
 @dataclass(frozen=True)

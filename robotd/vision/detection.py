@@ -11,8 +11,9 @@ class Detection:
     """One object found in one frame.
 
     ``bearing_deg`` is relative to the robot body (the bearing in the camera plus the pan
-    angle), positive to the left; ``distance_m`` is the horizontal distance from the pan axis
-    to the nearest visible point of the object's base (see docs/vision.md for the model);
+    angle, corrected for the pan axis standing ahead of the robot's centre), positive to the
+    left; ``distance_m`` is the horizontal distance from the robot's centre to the object's
+    near side (its base under the centroid; see docs/vision.md for the model);
     ``centroid_px`` is the blob's centre of gravity (u, v) in index coordinates and
     ``bbox_px`` its bounding box (x, y, width, height).  ``confidence`` in (0, 1] is low for
     small blobs and for blobs cut by the image border (their centroid is biased inwards).
