@@ -396,6 +396,15 @@ class LearnConfig:
                "must be in [0, 1000]")
 
 
+def _default_repertoires() -> dict[str, tuple[str, ...]]:
+    return {
+        "move-to-the-position": ("moveF", "moveFFL", "moveFFR", "moveFL", "moveFR", "turnL",
+                                 "turnR"),
+        "turn": ("turnL", "turnR"),
+        "push": ("moveF", "moveFFL", "moveFFR"),
+    }
+
+
 @dataclass(frozen=True)
 class AsmConfig:
     """The action selection mechanism: perception filter geometry, pattern limits, gaze.
@@ -408,6 +417,9 @@ class AsmConfig:
     """
 
     plan: Literal["designed", "pbig", "innate"] = "designed"  # the starting plan (asm/plans.py)
+    # Each learned pattern's repertoire: the primitive actions its tuples may hold (the
+    # restricted search space of the paper's IV.D; see docs/asm.md).
+    pattern_actions: dict[str, tuple[str, ...]] = field(default_factory=_default_repertoires)
     align_tol_deg: float = 8.0
     face_tol_deg: float = 8.0
     position_distance_m: float = 0.7
@@ -431,6 +443,10 @@ class AsmConfig:
     plan_epsilon: float = 0.1  # step 2: chance of a random pattern instead of the best
 
     def __post_init__(self) -> None:
+        for name, actions in self.pattern_actions.items():
+            _check(len(actions) >= 1 and len(set(actions)) == len(actions),
+                   f"pattern_actions.{name}", list(actions),
+                   "must name at least one primitive action, each once")
         _check(0 < self.align_tol_deg <= 45, "align_tol_deg", self.align_tol_deg,
                "must be in (0, 45]")
         _check(0 < self.face_tol_deg <= 45, "face_tol_deg", self.face_tol_deg,

@@ -30,7 +30,7 @@ from robotd.asm.plans import build_plan
 from robotd.asm.primitives import PrimitiveSet
 from robotd.asm.types import MotorCommand, Observation
 from robotd.config import Config
-from robotd.errors import TableError
+from robotd.errors import ConfigError, TableError
 from robotd.hal.bundle import Outcome
 from robotd.learn import LearnError
 from robotd.vision.statespace import bearing_states, state_space
@@ -55,15 +55,17 @@ class AsmBrain:
         self.primitives = PrimitiveSet.from_config(config.actions)
         self.bearings = bearing_states(config.filter)
         self.filters: dict[str, PerceptionFilter] = all_filters(asm)
+        self.repertoires = self._repertoires(asm.pattern_actions)
         learners = None
         if self.learner_kind != "hand":
-            learners = {name: make_learner(config.learn, len(self.primitives),
+            learners = {name: make_learner(config.learn, len(self.repertoires[name]),
                                            seed=seed * 100 + i)
                         for i, name in enumerate(LEARNED_PBIG)}
         pt = config.pantilt
         self.patterns = build_patterns(asm, self.bearings, pan_min_deg=pt.pan_min_deg,
                                        pan_max_deg=pt.pan_max_deg,
-                                       tilt_deg=config.camera.tilt_deg, learners=learners)
+                                       tilt_deg=config.camera.tilt_deg, learners=learners,
+                                       repertoires=self.repertoires)
         gaze = GazeController(pan_min_deg=pt.pan_min_deg, pan_max_deg=pt.pan_max_deg,
                               tilt_deg=config.camera.tilt_deg, dwell_s=asm.gaze_dwell_s)
         self.layer = ActionPatternLayer(self.primitives, self.patterns, gaze,
@@ -91,6 +93,23 @@ class AsmBrain:
         self._changes_base = 0
         self.episodic = True
         self.layer.begin_episode()
+
+    def _repertoires(self, named: dict[str, tuple[str, ...]]) -> dict[str, tuple[int, ...]]:
+        """Each learned pattern's primitive indices, checked against the primitive set."""
+        result: dict[str, tuple[int, ...]] = {}
+        for name in LEARNED_PBIG:
+            actions = named.get(name, self.primitives.names)
+            missing = [a for a in actions if not self.primitives.has(a)]
+            if missing:
+                raise ConfigError(f"[asm] pattern_actions.{name}: no primitive action "
+                                  f"{', '.join(missing)} in [actions.primitives] (have: "
+                                  f"{', '.join(self.primitives.names)})")
+            result[name] = tuple(self.primitives.index(a) for a in actions)
+        unknown = sorted(set(named) - set(LEARNED_PBIG))
+        if unknown:
+            raise ConfigError(f"[asm] pattern_actions: {', '.join(unknown)} is not a learned "
+                              f"action pattern (learned: {', '.join(LEARNED_PBIG)})")
+        return result
 
     def set_episodic(self, episodic: bool) -> None:
         """Whether trials end (the simulator's arena says so) and can be discarded.
@@ -292,6 +311,8 @@ class AsmBrain:
             "state_space": state_space(self.config.filter, labels).as_dict(),
             "pattern_state": PATTERN_STATE,
             "primitives": self.primitives.signature(),
+            "repertoires": {n: [self.primitives.names[i] for i in r]
+                            for n, r in self.repertoires.items()},
             "patterns": list(ALL_PATTERNS),
             "filters": sorted(self.filters),
         }

@@ -74,23 +74,32 @@ class ActionPattern(abc.ABC):
 
 
 class LearnedPattern(ActionPattern):
-    """A pattern whose tuples a tabular learner holds."""
+    """A pattern whose tuples a tabular learner holds.
+
+    ``actions`` are the primitive indices of the pattern's repertoire; the learner's action
+    ``i`` is the primitive ``actions[i]``.
+    """
 
     learned = True
 
     def __init__(self, name: str, state_fn: StateFn, reward_fn: RewardFn,
-                 learner: TabularLearner) -> None:
+                 learner: TabularLearner, actions: tuple[int, ...] | None = None) -> None:
         super().__init__(name, state_fn, reward_fn)
         self.learner = learner
+        self.actions = actions if actions is not None else tuple(range(learner.n_actions))
+        if len(self.actions) != learner.n_actions:
+            raise ValueError(f"pattern {name!r}: {len(self.actions)} actions for a learner "
+                             f"of {learner.n_actions}")
+        self._slot = {primitive: i for i, primitive in enumerate(self.actions)}
 
     def choose(self, percept: Percept, state: Hashable, explore: bool) -> int:
         """Run mode: the most reliable tuple; learning mode: the exploration strategy."""
-        return self.learner.act(state, explore=explore)
+        return self.actions[self.learner.act(state, explore=explore)]
 
     def learn(self, state: Hashable, action: int, reward: float, next_state: Hashable,
               done: bool) -> None:
         """One learning step (SPQL's shortest-path boost happens inside, on reward)."""
-        self.learner.update(state, action, reward, next_state, done)
+        self.learner.update(state, self._slot[action], reward, next_state, done)
 
     def begin_episode(self) -> None:
         """Open the learner's episode journal."""

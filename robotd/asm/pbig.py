@@ -118,8 +118,13 @@ class SteeringRules:
 
 def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: float,
                    pan_max_deg: float, tilt_deg: float,
-                   learners: dict[str, TabularLearner] | None) -> dict[str, ActionPattern]:
-    """Every action pattern by name; ``learners`` None means hand-coded PBIG patterns."""
+                   learners: dict[str, TabularLearner] | None,
+                   repertoires: dict[str, tuple[int, ...]] | None = None,
+                   ) -> dict[str, ActionPattern]:
+    """Every action pattern by name; ``learners`` None means hand-coded PBIG patterns.
+
+    ``repertoires`` gives each learned pattern's primitive indices (default: all of them).
+    """
     geo = PbigGeometry(config)
     rules = SteeringRules(bearings)
     search_kw: dict[str, Any] = {"pan_min_deg": pan_min_deg, "pan_max_deg": pan_max_deg,
@@ -143,5 +148,7 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
         if learners is None:
             patterns[name] = HandPattern(name, pbig_state, reward[name], hand_rule[name])
         else:
-            patterns[name] = LearnedPattern(name, pbig_state, reward[name], learners[name])
+            actions = None if repertoires is None else repertoires.get(name)
+            patterns[name] = LearnedPattern(name, pbig_state, reward[name], learners[name],
+                                            actions)
     return patterns
