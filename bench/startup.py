@@ -256,6 +256,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--only", action="append", default=[], metavar="COMMAND",
                         help="only this command (repeatable), e.g. --only=--version")
     parser.add_argument("--json", action="store_true", help="one JSON document on stdout")
+    parser.add_argument("--json-out", type=Path, metavar="FILE",
+                        help="also write the JSON document here (with the table on stdout)")
     args = parser.parse_args(argv)
     stacks = args.stack or _default_stacks()
     if not stacks:
@@ -264,6 +266,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--repeats must be at least 1")
     report = measure(stacks, args.repeats, args.only)
     print(json.dumps(report, indent=1) if args.json else render(report))
+    if args.json_out is not None:
+        args.json_out.write_text(json.dumps(report, indent=1) + "\n")
     return 0
 
 
