@@ -263,7 +263,7 @@ class FilterConfig:
     outlier_probability: float = 0.02  # P(a detection is not where the object is)
     known_threshold: float = 0.5  # below this mass near the peak the object is "not known"
     known_window_deg: float = 15.0  # half-width of the window that mass is counted in
-    bearing_state_edges_deg: tuple[float, ...] = (3.0, 9.0, 18.0, 30.0, 60.0)
+    bearing_state_edges_deg: tuple[float, ...] = (4.0, 12.0, 24.0, 45.0, 90.0)
     distance_band_edges_m: tuple[float, ...] = (0.25, 0.6)
     distance_band_names: tuple[str, ...] = ("touching", "near", "far")
 
@@ -433,13 +433,13 @@ class AsmConfig:
     battery_drive_gain: float = 1.5  # the battery drive at battery_low_fraction and below
     battery_low_fraction: float = 0.0  # the charge at which the battery drive is at its gain
     inhibition_gain: float = 1.5  # I_il between the SBMs of one level (> 1: hysteresis)
-    feedback_weight: float = 0.1  # w_i, the weight of the best DBM's value
+    feedback_weight: float = 0.05  # w_i, the weight of the best DBM's value
     docked_gain: float = 0.4  # PF docked in the charging SBM: on the dock, stay till charged
     satisfied_gain: float = 1.0  # a task's goal PF, subtracted: a satisfied task lets go
     dbm_epsilon: float = 0.001  # Eq. 2's constant (the paper's example value)
     dbm_threshold: float = 0.5  # reliability above which an LTM element becomes a DBM
     repeat_limit: int = 3  # failure (iii): a DBM fired this often without the goal
-    explore_period_s: float = 6.0  # step 3: an explored PF/pattern pair runs this long
+    explore_period_s: float = 10.0  # step 3: an explored PF/pattern pair runs this long
     plan_epsilon: float = 0.1  # step 2: chance of a random pattern instead of the best
 
     def __post_init__(self) -> None:

@@ -17,7 +17,7 @@ from collections import Counter
 from typing import Any
 
 from robotd.asm.drives import Drives
-from robotd.asm.filters import PerceptionFilter, all_filters
+from robotd.asm.filters import PbigGeometry, PerceptionFilter, all_filters
 from robotd.asm.gaze import GazeController
 from robotd.asm.layer import ActionPatternLayer, PatternStatus
 from robotd.asm.learners import make_learner
@@ -54,7 +54,8 @@ class AsmBrain:
         seed = config.run.seed if seed is None else seed
         self.primitives = PrimitiveSet.from_config(config.actions)
         self.bearings = bearing_states(config.filter)
-        self.filters: dict[str, PerceptionFilter] = all_filters(asm)
+        self.geometry = PbigGeometry(asm)
+        self.filters: dict[str, PerceptionFilter] = all_filters(asm, self.geometry)
         self.repertoires = self._repertoires(asm.pattern_actions)
         learners = None
         if self.learner_kind != "hand":
@@ -65,25 +66,29 @@ class AsmBrain:
         self.patterns = build_patterns(asm, self.bearings, pan_min_deg=pt.pan_min_deg,
                                        pan_max_deg=pt.pan_max_deg,
                                        tilt_deg=config.camera.tilt_deg, learners=learners,
-                                       repertoires=self.repertoires)
+                                       repertoires=self.repertoires, geo=self.geometry)
         gaze = GazeController(pan_min_deg=pt.pan_min_deg, pan_max_deg=pt.pan_max_deg,
                               tilt_deg=config.camera.tilt_deg, dwell_s=asm.gaze_dwell_s)
         self.layer = ActionPatternLayer(self.primitives, self.patterns, gaze,
                                         learning=mode == "learn",
                                         step_limit=asm.pattern_step_limit)
-        self.plan: ReactivePlan = build_plan(self.plan_kind, asm)  # type: ignore[arg-type]
+        self.plan: ReactivePlan = build_plan(self.plan_kind, asm)
         plan_kind = "spql" if self.learner_kind == "hand" else self.learner_kind
         self.plan_learner = PlanLearner(
             make_learner(config.learn, len(ALL_PATTERNS), seed=seed * 100 + 99,
                          kind=plan_kind),
-            ALL_PATTERNS, seed=seed * 100 + 98)
+            ALL_PATTERNS, seed=seed * 100 + 98, dbm_threshold=asm.dbm_threshold,
+            repeat_limit=asm.repeat_limit, epsilon=asm.plan_epsilon)
         self.drives = Drives(asm)
         self.task: SBM | None = None
         self.fired_by: DBM | None = None  # None: fired by exploration (or nothing)
         self.fired_pf: str | None = None  # the filter the pattern was fired in
         self.fired_task: str | None = None
+        self.fired_pattern: str | None = None
+        self._fired_at_s = 0.0
+        self._no_progress: tuple[str, str] | None = None  # (pf, pattern) of the last firing
         self._stale = 0
-        self._repeats: Counter[tuple[str, str]] = Counter()
+        self._repeats: Counter[tuple[str, str, str]] = Counter()  # (task, pf, pattern)
         self._last_percept: Percept | None = None
         self._pf_values: dict[str, float] = {}
         self._last_command = MotorCommand(0.0, 0.0, 0.0, config.camera.tilt_deg, "stop")
@@ -134,7 +139,8 @@ class AsmBrain:
         values = {name: f.value(percept) for name, f in self.filters.items()}
         self._pf_values = values
         released = frozenset(n for n, f in self.filters.items() if values[n] >= f.threshold)
-        selection = self.plan.evaluate(self.drives.values(percept), values, released)
+        drives = self.drives.values(percept, "box_in_goal" in released)
+        selection = self.plan.evaluate(drives, values, released)
         layer = self.layer
         if layer.status is not PatternStatus.RUNNING or layer.at_boundary(percept.now_s):
             self._decide(percept, selection.task, selection.dbm, released)
@@ -142,77 +148,107 @@ class AsmBrain:
         self._last_command = out.command
         return out.command
 
+    def pf_value(self, name: str) -> float:
+        """A perception filter's value in the last tick (0 before the first, or unknown)."""
+        return self._pf_values.get(name, 0.0)
+
     def _task_pf(self, task: SBM, released: frozenset[str]) -> str | None:
-        """The filter naming the task's situation (the plan learner's state)."""
-        for name in (*task.filters, task.goal):
+        """The filter naming the task's situation (the plan learner's state); goal first."""
+        if task.goal in released:
+            return task.goal
+        for name in task.situations:
             if name in released:
                 return name
         return None
 
     def _decide(self, percept: Percept, task: SBM, dbm: DBM | None,
                 released: frozenset[str]) -> None:
-        layer = self.layer
-        running = layer.status is PatternStatus.RUNNING
-        task_switched = self.task is not None and task.name != self.task.name
+        """At a primitive boundary (or with nothing running): keep the firing, or choose anew.
+
+        A DBM's firing runs until its pattern ends (its reward state, or it gives up), or until
+        its stimulus has been gone for ``preempt_boundaries`` boundaries; an exploration runs
+        its fixed period (step 3), unless the situation changes or the pattern gives up.  A
+        task switch ends either at once.
+        """
+        entering = self.task is None or task is not self.task
         self.task = task
-        if running and not task_switched:
-            if self.fired_by is None:
-                return  # an exploration runs its fixed period
-            if dbm is self.fired_by or self.fired_by.pf in released:
-                self._stale = 0
-                return
-            self._stale += 1
-            if self._stale < self.preempt_boundaries:
-                return
+        if not entering and self.fired_pf is not None and self._firing_continues(
+                percept, released):
+            return
         self._stale = 0
         self._finish_firing(percept, released)
-        if task.goal in released:
-            layer.idle(percept)  # the task is done; Eq. 1 will move on when the drives do
+        situation = self._task_pf(task, released)
+        if entering:
+            self.plan_learner.enter(task, situation)
+        if situation == task.goal:
+            self.layer.idle(percept)  # done; Eq. 1 moves on as the goal's PF term lets go
             self.fired_by = None
             return
-        task_pf = self._task_pf(task, released)
-        key = (dbm.pf, dbm.pattern) if dbm is not None else None
+        key = (task.name, dbm.pf, dbm.pattern) if dbm is not None else None
         failure = self.plan_learner.failure(task, dbm, self._repeats[key] if key else 0)
-        if failure is None and dbm is not None:
-            self._fire(percept, dbm.pattern, dbm.pf, dbm, task)
+        if dbm is not None and (failure is None or self.mode != "learn" or situation is None):
+            self._fire(percept, dbm.pattern, dbm.pf, dbm, task)  # run mode keeps to its plan
             return
-        task_released = [n for n in task.filters if n in released]
-        if not task_released or self.mode != "learn":
-            if dbm is not None:  # run mode keeps to the plan it has
-                self._fire(percept, dbm.pattern, dbm.pf, dbm, task)
-            else:
-                layer.idle(percept)
-                self.fired_by = None
+        if situation is None or self.mode != "learn":
+            self.layer.idle(percept)
+            self.fired_by = None
             return
-        self.plan_learner.failures[failure or "no_match"] += 1
-        avoid = dbm.pattern if failure == "repeated" and dbm is not None else None
-        if failure == "repeated" and key is not None:
+        assert failure is not None
+        self.plan_learner.failures[failure] += 1
+        avoid: set[str] = set()
+        if failure == "repeated" and dbm is not None and key is not None:
+            avoid.add(dbm.pattern)
             self._repeats[key] = 0
-        pf, pattern = self.plan_learner.explore(task_released, avoid=avoid)
-        del task_pf
+        if self._no_progress is not None and self._no_progress[0] == situation:
+            avoid.add(self._no_progress[1])
+        pf, pattern = self.plan_learner.explore([situation], avoid=avoid)
         self._fire(percept, pattern, pf, None, task)
+
+    def _firing_continues(self, percept: Percept, released: frozenset[str]) -> bool:
+        """Whether the firing in progress goes on (see :meth:`_decide`)."""
+        status = self.layer.status
+        if status is PatternStatus.GAVE_UP or self.layer.active != self.fired_pattern:
+            return False
+        if self.fired_by is None:  # an exploration: its fixed period, in its situation
+            return (percept.now_s - self._fired_at_s < self.config.asm.explore_period_s
+                    and self.fired_pf in released)
+        if status is not PatternStatus.RUNNING:
+            return False  # reached its reward state
+        if self.fired_by.pf in released:
+            self._stale = 0
+            return True
+        self._stale += 1
+        return self._stale < self.preempt_boundaries
 
     def _fire(self, percept: Percept, pattern: str, pf: str, dbm: DBM | None,
               task: SBM) -> None:
+        # The same pattern still running goes on (the layer does not restart it), so a DBM
+        # chain that keeps a pattern across filters (charger_near -> docked: dock) is one use.
         self.layer.fire(pattern, percept)
         self.fired_by = dbm
         self.fired_pf = pf
+        self.fired_pattern = pattern
         self.fired_task = task.name
+        self._fired_at_s = percept.now_s
         self.patterns_fired += 1
         if dbm is not None:
-            self._repeats[(dbm.pf, dbm.pattern)] += 1
+            self._repeats[(task.name, dbm.pf, dbm.pattern)] += 1
 
     def _finish_firing(self, percept: Percept, released: frozenset[str]) -> None:
         """A firing ends: the plan learner's step 4 (past PF, pattern -> current PF)."""
-        if self.fired_pf is None or self.layer.active is None or self.fired_task is None:
+        if self.fired_pf is None or self.fired_task is None or self.fired_pattern is None:
             return
         sbm = self.plan.sbm(self.fired_task)
         current = self._task_pf(sbm, released)
-        done = sbm.goal in released
+        done = current == sbm.goal
         if done:
-            self._repeats.clear()
+            for key in [k for k in self._repeats if k[0] == sbm.name]:
+                del self._repeats[key]
         if self.mode == "learn" and current is not None:
-            self.plan_learner.observe(sbm, self.fired_pf, self.layer.active, current, done)
+            self.plan_learner.observe(sbm, self.fired_pf, self.fired_pattern, current, done)
+        # A pattern that left its situation as it was is not the one to try there next.
+        self._no_progress = (self.fired_pf, self.fired_pattern) if current == self.fired_pf \
+            else None
         self.fired_pf = None
 
     # --- episodes -----------------------------------------------------------------------------
@@ -245,13 +281,17 @@ class AsmBrain:
     def reset(self) -> None:
         """Forget the episode in progress (not what was learned)."""
         self.layer.reset()
+        self.geometry.reset()
         self.drives.reset()
         self.task = None
         self.fired_by = None
         self.fired_pf = None
         self.fired_task = None
+        self.fired_pattern = None
+        self._no_progress = None
         self._stale = 0
         self._repeats.clear()
+        self.plan.reset()
 
     def set_mode(self, mode: str) -> None:
         """``learn`` or ``run``."""

@@ -69,6 +69,5 @@ def charge_patterns(config: AsmConfig, steering: SteeringRules,
             "approach-charger", charger_state,
             lambda p: p.charging or (p.known("charger") and p.band("charger") == 0),
             rules.approach),
-        "dock": HandPattern("dock", charger_state,
-                            lambda p: p.battery >= config.charged_fraction, rules.dock),
+        "dock": HandPattern("dock", charger_state, lambda p: p.charging, rules.dock),
     }

@@ -51,24 +51,56 @@ class PerceptionFilter:
 
 
 class PbigGeometry:
-    """The geometric predicates of the PBIG task, shared by filters and reward states."""
+    """The geometric predicates of the PBIG task, shared by filters and reward states.
 
-    def __init__(self, config: AsmConfig) -> None:
+    *Aligned* and *facing* are Schmitt triggers: once true they stay true until the error
+    exceeds ``hysteresis`` times the tolerance.  Estimates of bearings jitter by a few degrees
+    (more when the box is off to the side, seen by a turning head), and without the latch
+    the ``in_position`` stimulus would flicker on and off as the robot turns toward the box,
+    handing the robot back and forth between ``turn`` and ``move-to-the-position``.  One
+    instance per brain (its latches are state); :meth:`reset` at each new episode.
+    """
+
+    def __init__(self, config: AsmConfig, *, hysteresis: float = 1.6) -> None:
         self.config = config
+        self.hysteresis = hysteresis
+        self._aligned = False
+        self._facing = False
+        self._seen: Percept | None = None
 
-    def aligned(self, p: Percept) -> bool:
-        """The box lies on the robot's line of sight to the goal, nearer than the goal."""
+    def reset(self) -> None:
+        """Forget the latches (a new episode)."""
+        self._aligned = self._facing = False
+        self._seen = None
+
+    def _update(self, p: Percept) -> None:
+        if p is self._seen:
+            return  # filters and reward states ask about the same percept several times
+        self._seen = p
         if not p.known("box", "goal"):
-            return False
+            self._aligned = self._facing = False
+            return
+        cfg = self.config
+        widen = self.hysteresis
         gap = abs(angle_diff_deg(p.bearing_deg("box"), p.bearing_deg("goal")))
         box_m, goal_m = p.distance_m("box"), p.distance_m("goal")
         nearer = not (math.isfinite(box_m) and math.isfinite(goal_m)) or box_m < goal_m
-        close = not math.isfinite(box_m) or box_m <= self.config.position_distance_m
-        return gap <= self.config.align_tol_deg and nearer and close
+        reach = cfg.position_distance_m * (1.2 if self._aligned else 1.0)
+        close = not math.isfinite(box_m) or box_m <= reach
+        tol = cfg.align_tol_deg * (widen if self._aligned else 1.0)
+        self._aligned = gap <= tol and nearer and close
+        face = cfg.face_tol_deg * (widen if self._facing else 1.0)
+        self._facing = self._aligned and abs(p.bearing_deg("box")) <= face
+
+    def aligned(self, p: Percept) -> bool:
+        """The box lies on the robot's line of sight to the goal, nearer than the goal."""
+        self._update(p)
+        return self._aligned
 
     def facing(self, p: Percept) -> bool:
         """Aligned, and the box straight ahead."""
-        return self.aligned(p) and abs(p.bearing_deg("box")) <= self.config.face_tol_deg
+        self._update(p)
+        return self._facing
 
     @staticmethod
     def box_in_goal(p: Percept) -> bool:
@@ -86,9 +118,10 @@ class PbigGeometry:
                 and abs(angle_diff_deg(p.bearing_deg("box"), p.bearing_deg("goal"))) <= 10.0)
 
 
-def pbig_filters(config: AsmConfig) -> dict[str, PerceptionFilter]:
-    """The perception filters of the box-pushing task."""
-    geo = PbigGeometry(config)
+def pbig_filters(config: AsmConfig, geo: PbigGeometry | None = None
+                 ) -> dict[str, PerceptionFilter]:
+    """The perception filters of the box-pushing task (over ``geo``'s shared latches)."""
+    geo = geo or PbigGeometry(config)
 
     def objects_lost(p: Percept) -> float:
         return 0.0 if p.known("box", "goal") or geo.box_in_goal(p) else 1.0
@@ -143,9 +176,10 @@ def charge_filters(config: AsmConfig) -> dict[str, PerceptionFilter]:
     )}
 
 
-def all_filters(config: AsmConfig) -> dict[str, PerceptionFilter]:
+def all_filters(config: AsmConfig, geo: PbigGeometry | None = None
+                ) -> dict[str, PerceptionFilter]:
     """Every perception filter the ASM knows, by name."""
-    return {**pbig_filters(config), **charge_filters(config)}
+    return {**pbig_filters(config, geo), **charge_filters(config)}
 
 
 def released(filters: Mapping[str, PerceptionFilter], values: Mapping[str, float]

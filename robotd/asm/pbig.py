@@ -120,12 +120,12 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
                    pan_max_deg: float, tilt_deg: float,
                    learners: dict[str, TabularLearner] | None,
                    repertoires: dict[str, tuple[int, ...]] | None = None,
-                   ) -> dict[str, ActionPattern]:
+                   geo: PbigGeometry | None = None) -> dict[str, ActionPattern]:
     """Every action pattern by name; ``learners`` None means hand-coded PBIG patterns.
 
     ``repertoires`` gives each learned pattern's primitive indices (default: all of them).
     """
-    geo = PbigGeometry(config)
+    geo = geo or PbigGeometry(config)
     rules = SteeringRules(bearings)
     search_kw: dict[str, Any] = {"pan_min_deg": pan_min_deg, "pan_max_deg": pan_max_deg,
                                  "tilt_deg": tilt_deg,

@@ -1,51 +1,75 @@
 """Learning the reactive behaviour plan: DBMs discovered by SPQL (paper III.B).
 
-When the plan fails — (i) the task's SBM has no DBM, (ii) none of its DBMs matches the
-situation, (iii) a DBM was selected ``repeat_limit`` times in a row without the task being
-done — the robot explores:
+The plan fails, and the robot explores, in the three cases of III.B:
 
-1. a perception filter is chosen at random among the task's released filters;
-2. an LTM element for it — an action pattern — is chosen by its reliability (the SPQL
-   learner's ``Q(pf, pattern)``, with the learner's exploration strategy);
-3. the pattern is performed for a fixed period (until its reward state, or
-   ``explore_steps`` primitive actions);
+(i) ``no_dbm``: the task's SBM has no DBM at all;
+(ii) ``no_match``: none of its DBMs is released by the situation;
+(iii) ``repeated``: the DBM selected has already fired ``repeat_limit`` times since the task's
+goal was last reached (its knowledge is wrong here); the exploration then avoids its pattern.
+
+Exploring is steps 1-5 of III.B:
+
+1. a perception filter is chosen at random among the task's situation filters that are
+   released (they are designed mutually exclusive, so this is the situation itself);
+2. an LTM element for it, an action pattern, is chosen by reliability: the most reliable
+   (``Q(pf, pattern)`` of the SPQL learner; among equals the least tried, then at random),
+   or with probability ``plan_epsilon`` any other;
+3. the pair is performed for a fixed period (``explore_period_s``), or until the situation
+   changes or the pattern gives up (the brain times it);
 4. the reliabilities are updated by SPQL: the past filter is ``s``, the past pattern ``a``,
-   the current filter ``s'``; the reward is 1 when the task is done;
-5. repeated until time-out or the task is done.
+   the current filter ``s'``, and the reward is 1 when ``s'`` is the task's goal;
+5. repeated until the task is done or the trial times out.
 
-Every performed pattern, whether a DBM or the exploration fired it, is such an experience, so
-the LTM keeps learning while the plan works.  After each update, LTM elements whose
-reliability exceeds ``dbm_threshold`` *and* that are the most reliable element of their
-filter are made DBMs: under the DBM whose pattern led to that filter (the LTM edge
-``(pf0, pattern0) -> pf``), or just below the SBM if none did.  Keeping only the best element
-of a filter keeps the trees as small as Fig. 13(b); a looser rule would also keep patterns
-that merely do no harm.
+Every performed pattern is such an experience, whether exploration or a DBM fired it, so the
+LTM keeps learning while the plan works.  After each update the LTM elements are
+consolidated into DBMs: a filter's most reliable pattern becomes a DBM once its reliability
+exceeds ``dbm_threshold``; a DBM whose pattern another one beats (above the threshold, by
+``REPLACE_MARGIN``) is replaced (one DBM per filter and task keeps the trees as small as
+Fig. 13(b), and lets a case (iii) exploration correct wrong knowledge).  A DBM's reliability
+and count follow the LTM once its pair has been tried (a designed DBM keeps its own until
+then).
+Where a DBM hangs (:func:`arrange`): under the DBM whose pattern most often led to its filter
+(the LTM edge ``(pf0, pattern0) -> pf``), or just below the SBM when the task most often
+faced that filter on being selected (the SBM reported the failure there).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
-import numpy as np
+import random
+from collections import Counter
+from collections.abc import Callable, Collection, Sequence
 
 from robotd.asm.motivation import DBM, SBM
 from robotd.learn.base import TabularLearner
+
+FAILURES = ("no_dbm", "no_match", "repeated")
+#: how much more reliable another pattern must be to replace a filter's DBM: patterns that
+#: work alike (two that keep still on the dock) must not swap places at every update
+REPLACE_MARGIN = 0.05
 
 
 class PlanLearner:
     """The SPQL learner of PF -> action pattern links, and the DBMs it grows."""
 
     def __init__(self, learner: TabularLearner, patterns: Sequence[str], *, seed: int,
-                 dbm_threshold: float = 0.5, repeat_limit: int = 3) -> None:
+                 dbm_threshold: float = 0.5, repeat_limit: int = 3,
+                 epsilon: float = 0.1) -> None:
         if learner.n_actions != len(patterns):
             raise ValueError("the plan learner needs one action per action pattern")
         self.learner = learner
         self.patterns = tuple(patterns)
+        self._index = {name: i for i, name in enumerate(self.patterns)}
         self.dbm_threshold = dbm_threshold
         self.repeat_limit = repeat_limit
-        self._rng = np.random.default_rng(seed)
-        self.failures = {"no_dbm": 0, "no_match": 0, "repeated": 0}
+        self.epsilon = epsilon
+        self._rng = random.Random(seed)
+        self.failures: Counter[str] = Counter({name: 0 for name in FAILURES})
+        self.explorations = 0
+        #: (sbm, pf) -> how often the task faced ``pf`` on being selected
+        self.entries: Counter[tuple[str, str]] = Counter()
         self.changes = 0
+
+    # --- failures and exploration (steps 1-3) ---------------------------------------------
 
     def failure(self, sbm: SBM, selected: DBM | None, repeats: int) -> str | None:
         """Which failure of III.B this selection is, if any."""
@@ -57,57 +81,130 @@ class PlanLearner:
             return "repeated"
         return None
 
-    def explore(self, task_released: Sequence[str], *, avoid: str | None = None
+    def explore(self, released_situations: Sequence[str], *, avoid: Collection[str] = ()
                 ) -> tuple[str, str]:
-        """Steps 1 and 2: a released filter at random, a pattern for it by reliability."""
-        pf = task_released[int(self._rng.integers(len(task_released)))]
-        action = self.learner.act(pf, explore=True)
-        if avoid is not None and self.patterns[action] == avoid and len(self.patterns) > 1:
-            # Case (iii): the pattern the failing DBM keeps firing is not the answer now.
-            values = self.learner.q_values(pf)
-            values[action] = float("-inf")
-            best = max(range(len(values)), key=lambda i: (values[i], -i))
-            action = best if self._rng.random() >= 0.5 else int(
-                self._rng.integers(len(self.patterns)))
+        """Steps 1 and 2: a released filter at random, a pattern for it by reliability.
+
+        ``avoid``: patterns known not to help here now (the failing DBM's of case (iii), the
+        one explored last that left the situation as it was).
+        """
+        if not released_situations:
+            raise ValueError("exploring needs a released perception filter")
+        pf = released_situations[self._rng.randrange(len(released_situations))]
+        values = self.learner.q_values(pf)
+        candidates = [i for i, name in enumerate(self.patterns) if name not in avoid] or \
+            list(range(len(self.patterns)))
+        if self._rng.random() < self.epsilon:
+            action = candidates[self._rng.randrange(len(candidates))]
+        else:
+            best = max(values[i] for i in candidates)
+            ties = [i for i in candidates if values[i] == best]
+            if len(ties) > 1:  # the least tried first: every pattern gets its chance
+                visits = self.learner.visits(pf)
+                fewest = min(visits[i] for i in ties)
+                ties = [i for i in ties if visits[i] == fewest]
+            action = ties[self._rng.randrange(len(ties))]
+        self.explorations += 1
         return pf, self.patterns[action]
+
+    def enter(self, sbm: SBM, pf: str | None) -> None:
+        """The task was selected facing ``pf`` (its situation then)."""
+        if pf is not None and pf != sbm.goal:
+            self.entries[(sbm.name, pf)] += 1
+
+    # --- learning (step 4) and DBM growth -------------------------------------------------
 
     def observe(self, sbm: SBM, past_pf: str, pattern: str, current_pf: str,
                 done: bool) -> None:
-        """Step 4: one SPQL update, then grow the DBMs that became reliable."""
-        action = self.patterns.index(pattern)
-        self.learner.update(past_pf, action, 1.0 if done else 0.0, current_pf, done)
+        """Step 4: one SPQL update, then grow (or prune) the DBMs of ``sbm``."""
+        self.learner.update(past_pf, self._index[pattern], 1.0 if done else 0.0, current_pf,
+                            done)
         self.changes += 1
         self.consolidate(sbm)
 
-    def consolidate(self, sbm: SBM) -> None:
-        """Make the reliable LTM elements of ``sbm``'s filters DBMs (see the module doc)."""
-        for pf in sbm.filters:
-            values = self.learner.q_values(pf)
-            best = max(range(len(values)), key=lambda i: (values[i], -i))
-            reliability = values[best]
-            pattern = self.patterns[best]
-            existing = sbm.find(pf, pattern)
-            if existing is not None:
-                existing.reliability = reliability
-                existing.count = int(self.learner.visits(pf)[best])
-                continue
-            if reliability <= self.dbm_threshold:
-                continue
-            node = DBM(pf, pattern, reliability, int(self.learner.visits(pf)[best]))
-            parent = self._parent_for(sbm, pf)
-            (parent.children if parent is not None else sbm.dbms).append(node)
-            self.changes += 1
+    def reliability(self, pf: str, pattern: str) -> float:
+        """``Q(pf, pattern)``: the reliability of the LTM element."""
+        return self.learner.q_values(pf)[self._index[pattern]]
 
-    def _parent_for(self, sbm: SBM, pf: str) -> DBM | None:
-        """The DBM whose pattern, performed in its filter, was seen to lead to ``pf``."""
+    def consolidate(self, sbm: SBM) -> bool:
+        """Make the reliable LTM elements of ``sbm``'s filters DBMs; True if the tree changed."""
+        changed = False
+        for pf in sbm.situations:
+            values = self.learner.q_values(pf)
+            visits = self.learner.visits(pf)
+            best = max(range(len(values)), key=lambda i: (values[i], -i))
+            for _, node, _ in list(sbm.all_dbms()):
+                if node.pf != pf:
+                    continue
+                index = self._index.get(node.pattern)
+                if index is None or visits[index] == 0:
+                    continue  # no evidence yet (a designed DBM, an unknown pattern): keep it
+                node.reliability = values[index]
+                node.count = visits[index]
+                if (index != best and values[best] > self.dbm_threshold
+                        and values[best] > node.reliability + REPLACE_MARGIN):
+                    remove(sbm, node)  # a better pattern for this filter replaces it
+                    changed = True
+            if values[best] > self.dbm_threshold and sbm.find(pf, self.patterns[best]) is None:
+                sbm.dbms.append(DBM(pf, self.patterns[best], values[best], visits[best]))
+                changed = True
+        if changed:
+            arrange(sbm, self._link_count)
+            self.changes += 1
+        return changed
+
+    def _link_count(self, sbm: SBM, parent: DBM | None, child: DBM) -> int:
+        """How often ``parent``'s pattern (None: the SBM's selection) led to ``child.pf``."""
+        if parent is None:
+            return self.entries[(sbm.name, child.pf)]
         ltm = getattr(self.learner, "ltm", None)
-        if ltm is None:
-            return None
-        best: tuple[int, DBM] | None = None
-        for _, node, _ in sbm.all_dbms():
-            if node.pf == pf:
-                continue
-            count = ltm.count(node.pf, self.patterns.index(node.pattern), pf)
-            if count > 0 and (best is None or count > best[0]):
-                best = (count, node)
-        return None if best is None else best[1]
+        index = self._index.get(parent.pattern)
+        if ltm is None or index is None or parent.pf == child.pf:
+            return 0
+        return int(ltm.count(parent.pf, index, child.pf))
+
+
+LinkCount = Callable[[SBM, "DBM | None", DBM], int]
+
+
+def remove(sbm: SBM, node: DBM) -> None:
+    """Take one DBM out of its tree; its children take its place under its parent."""
+    parent = sbm.parent_of(node)
+    siblings = sbm.dbms if parent is None else parent.children
+    at = next(i for i, n in enumerate(siblings) if n is node)
+    siblings[at:at + 1] = node.children
+    node.children = []
+
+
+def arrange(sbm: SBM, link_count: LinkCount) -> None:
+    """Hang every DBM of ``sbm`` where its filter is most often reached from.
+
+    Grown from the SBM outward (Prim's order): of the links from a node already in the tree
+    (the SBM first) to one not yet in it, the most used is added next, so every DBM hangs
+    under the DBM whose pattern most often led to its filter among those before it, or under
+    the SBM.  A DBM nothing led to yet hangs under the SBM.  Siblings keep their order.
+    """
+    nodes = [node for _, node, _ in sbm.all_dbms()]
+    for node in nodes:
+        node.children = []
+    placed: list[DBM | None] = [None]
+    waiting = nodes[:]
+    parent_of: dict[int, DBM | None] = {}
+    while waiting:
+        best: tuple[int, int, DBM | None, DBM] | None = None
+        for order, node in enumerate(waiting):
+            for parent in placed:
+                count = link_count(sbm, parent, node)
+                if best is None or count > best[0]:
+                    best = (count, order, parent, node)
+        assert best is not None
+        _, _, parent, node = best
+        if best[0] == 0:
+            parent = None  # nothing led there yet: just below the SBM
+        parent_of[id(node)] = parent
+        placed.append(node)
+        waiting.remove(node)
+    sbm.dbms = []
+    for node in nodes:
+        parent = parent_of[id(node)]
+        (sbm.dbms if parent is None else parent.children).append(node)

@@ -3,18 +3,19 @@
 The paper's Fig. 7 gives each of the box and the goal a discrete angle of 11 states (gamma
 for the box, delta for the goal).  Here the 11 bearing states are sectors of the circle around
 the robot, bounded by ``FilterConfig.bearing_state_edges_deg`` and mirrored to the right,
-finer near straight ahead where pushing needs it.  With the default edges (3, 9, 18, 30, 60):
+finer near straight ahead where pushing needs it, with a "beside" and a "behind" sector on each
+side for walking round the box.  With the default edges (4, 12, 24, 45, 90):
 
 =====  ===============  ====================================================
 index  name             bearing_deg (positive left)
 =====  ===============  ====================================================
-0      ``R5``           [-180, -60)   behind on the right
-1      ``R4``           [-60, -30)    just outside the 60 deg view, right
-2..4   ``R3``..``R1``   [-30, -18), [-18, -9), [-9, -3)
-5      ``C``            [-3, 3]       straight ahead
-6..8   ``L1``..``L3``   (3, 9], (9, 18], (18, 30]
-9      ``L4``           (30, 60]
-10     ``L5``           (60, 180)     behind on the left
+0      ``R5``           [-180, -90)   behind on the right
+1      ``R4``           [-90, -45)    beside, right
+2..4   ``R3``..``R1``   [-45, -24), [-24, -12), [-12, -4)
+5      ``C``            [-4, 4]       straight ahead
+6..8   ``L1``..``L3``   (4, 12], (12, 24], (24, 45]
+9      ``L4``           (45, 90]      beside, left
+10     ``L5``           (90, 180)     behind on the left
 =====  ===============  ====================================================
 
 Each bearing variable also has "not known" (``None`` in :class:`ObjectState`, ``"unknown"``

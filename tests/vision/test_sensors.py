@@ -49,11 +49,12 @@ def test_a_detection_makes_the_object_known_where_it_was_seen() -> None:
     box, goal = states["box"], states["goal"]
     assert box.bearing_deg == pytest.approx(12.0, abs=0.5)
     assert box.distance_m == pytest.approx(0.8, rel=0.1)
-    assert box.bearing_state == BearingStates((3, 9, 18, 30, 60)).index(12.0) == 7  # L2
+    edges = FilterConfig().bearing_state_edges_deg
+    assert box.bearing_state == BearingStates(edges).index(12.0)
     assert box.distance_band == 2 and box.visible  # "far" beyond 0.6 m
     assert goal.bearing_deg == pytest.approx(-25.0, abs=0.5)
     assert states["charger"].bearing_state is None
-    assert s.paper_states() == {"gamma": 7, "delta": 2}
+    assert s.paper_states() == {"gamma": box.bearing_state, "delta": goal.bearing_state}
     assert s.bearings_deg()["charger"] is None
 
 
@@ -177,7 +178,7 @@ def test_state_space_describes_the_variables() -> None:
                              "goal.distance": 3, "charger.bearing": 11, "charger.distance": 3}
     plain = space.as_dict()
     assert plain["variables"][1] == {"name": "box.distance", "values": ["touching", "near", "far"]}
-    assert plain["edges"]["bearing_deg"] == [3.0, 9.0, 18.0, 30.0, 60.0]
+    assert plain["edges"]["bearing_deg"] == list(FilterConfig().bearing_state_edges_deg)
     other = state_space(dataclasses.replace(FilterConfig(), distance_band_edges_m=(0.3, 0.7)),
                         LABELS)
     assert other.as_dict() != plain  # a changed bin changes the signature
