@@ -150,4 +150,5 @@ def test_whatever_encode_accepts_decode_accepts(tables: Any, extra: Any, signatu
         return
     event("encoded")
     loaded = decode(data, "fuzz.rbt")  # must not raise
-    assert loaded.tables.tables == plain(tables)
+    # Compared as msgpack bytes: a NaN that went in must come out, and NaN != NaN.
+    assert msgpack.packb(loaded.tables.tables) == msgpack.packb(plain(tables))
