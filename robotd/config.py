@@ -420,6 +420,9 @@ class AsmConfig:
     # Each learned pattern's repertoire: the primitive actions its tuples may hold (the
     # restricted search space of the paper's IV.D; see docs/asm.md).
     pattern_actions: dict[str, tuple[str, ...]] = field(default_factory=_default_repertoires)
+    # The sectors of the goal's bearing relative to the box's (phi = delta - gamma), the
+    # sensory variable of walking onto the goal-box line; mirrored like the bearing states.
+    phi_edges_deg: tuple[float, ...] = (4.0, 10.0, 20.0, 40.0, 80.0)
     align_tol_deg: float = 8.0
     face_tol_deg: float = 8.0
     position_distance_m: float = 0.7
@@ -447,6 +450,10 @@ class AsmConfig:
             _check(len(actions) >= 1 and len(set(actions)) == len(actions),
                    f"pattern_actions.{name}", list(actions),
                    "must name at least one primitive action, each once")
+        phi = self.phi_edges_deg
+        _check(1 <= len(phi) <= 20 and phi[0] > 0 and phi[-1] < 180
+               and _increasing(phi),
+               "phi_edges_deg", list(phi), "must be 1 to 20 increasing angles in (0, 180)")
         _check(0 < self.align_tol_deg <= 45, "align_tol_deg", self.align_tol_deg,
                "must be in (0, 45]")
         _check(0 < self.face_tol_deg <= 45, "face_tol_deg", self.face_tol_deg,

@@ -36,7 +36,11 @@ from robotd.learn import LearnError
 from robotd.vision.statespace import bearing_states, state_space
 
 ALL_PATTERNS = (*PBIG_PATTERNS, *CHARGE_PATTERNS)
-PATTERN_STATE = "(box.bearing, goal.bearing, box.distance)"
+PATTERN_STATES = {
+    "move-to-the-position": "(box.bearing, phi, box.distance)",
+    "turn": "(box.bearing,)",
+    "push": "(box.bearing, phi, goal.distance)",
+}
 
 
 class AsmBrain:
@@ -349,7 +353,8 @@ class AsmBrain:
         labels = tuple(self.config.vision.objects)
         return {
             "state_space": state_space(self.config.filter, labels).as_dict(),
-            "pattern_state": PATTERN_STATE,
+            "pattern_states": PATTERN_STATES,
+            "phi_edges_deg": list(self.config.asm.phi_edges_deg),
             "primitives": self.primitives.signature(),
             "repertoires": {n: [self.primitives.names[i] for i in r]
                             for n, r in self.repertoires.items()},

@@ -3,9 +3,21 @@
 Four patterns for PBIG (paper IV.D): ``search`` (hand-designed, :mod:`robotd.asm.search`),
 and ``move-to-the-position``, ``turn`` and ``push``, learned (or hand-coded, for comparison).
 
-The learned patterns read the sensory state ``(gamma, delta, box band)``: the box's and the
-goal's bearing states (11 each, as the paper's Fig. 7; -1 when not known) and the box's
-distance band (0 touching, 1 near, 2 far; -1 not known).  Their self-generated reward states:
+The learned patterns read discrete states built from the logical sensors: gamma, the box's
+bearing state (11, as the paper's Fig. 7), phi, the sector of the goal's bearing relative to
+the box's (delta - gamma, 11 sectors of ``[asm] phi_edges_deg``, finer near 0: the robot is
+behind the box when phi is 0), and distance bands (0 touching, 1 near, 2 far); -1 stands for
+"not known".  Each pattern reads what its job needs:
+
+=========================  =====================================
+pattern                    sensory state
+=========================  =====================================
+``move-to-the-position``   ``(gamma, phi, box band)``
+``turn``                   ``(gamma,)``
+``push``                   ``(gamma, phi, goal band)``
+=========================  =====================================
+
+Their self-generated reward states:
 
 =========================  =========================================================
 pattern                    reward state
@@ -29,7 +41,7 @@ from typing import Any, cast
 from robotd.asm.charge import charge_patterns
 from robotd.asm.filters import PbigGeometry
 from robotd.asm.pattern import ActionPattern, HandPattern, LearnedPattern
-from robotd.asm.percept import Percept
+from robotd.asm.percept import Percept, angle_diff_deg
 from robotd.asm.search import SearchPattern
 from robotd.config import AsmConfig
 from robotd.learn.base import TabularLearner
@@ -42,36 +54,56 @@ PBIG_PATTERNS = ("search", *LEARNED_PBIG)
 CHARGE_PATTERNS = ("search-charger", "approach-charger", "dock")
 
 
-def pbig_state(p: Percept) -> tuple[int, int, int]:
-    """``(gamma, delta, box band)``, -1 for what is not known."""
-    gamma = p.bearing_state("box")
-    delta = p.bearing_state("goal")
-    band = p.band("box")
-    return (UNKNOWN_INDEX if gamma is None else gamma,
-            UNKNOWN_INDEX if delta is None else delta,
-            UNKNOWN_INDEX if band is None else band)
+def _index(value: int | None) -> int:
+    return UNKNOWN_INDEX if value is None else value
+
+
+class PbigStates:
+    """The sensory states of the learned PBIG patterns (see the module doc)."""
+
+    def __init__(self, bearings: BearingStates, phi: BearingStates) -> None:
+        self.bearings = bearings
+        self.phi = phi
+
+    def phi_index(self, p: Percept) -> int:
+        """The sector of the goal's bearing relative to the box's, -1 if either is unknown."""
+        if not p.known("box", "goal"):
+            return UNKNOWN_INDEX
+        return self.phi.index(angle_diff_deg(p.bearing_deg("goal"), p.bearing_deg("box")))
+
+    def move_to(self, p: Percept) -> tuple[int, int, int]:
+        """``(gamma, phi, box band)``."""
+        return (_index(p.bearing_state("box")), self.phi_index(p), _index(p.band("box")))
+
+    def turn(self, p: Percept) -> tuple[int]:
+        """``(gamma,)``: turning on the spot changes nothing else."""
+        return (_index(p.bearing_state("box")),)
+
+    def push(self, p: Percept) -> tuple[int, int, int]:
+        """``(gamma, phi, goal band)``: the goal's band is the push's progress."""
+        return (_index(p.bearing_state("box")), self.phi_index(p), _index(p.band("goal")))
 
 
 class SteeringRules:
-    """Case-by-case rules from discrete bearing states to primitive actions."""
+    """Case-by-case rules from discrete states to primitive actions.
 
-    def __init__(self, bearings: BearingStates) -> None:
+    Each state stands for its sector's middle (the outer sectors for 120 deg); the rules
+    read only the discrete state, as a learned table would.
+    """
+
+    def __init__(self, bearings: BearingStates, phi: BearingStates | None = None) -> None:
         self.bearings = bearings
-        self._middle = [self._representative(i) for i in range(bearings.size)]
-
-    def _representative(self, index: int) -> float:
-        low, high = self.bearings.bounds_deg(index)
-        if index == self.bearings.centre_index:
-            return 0.0
-        if high >= 180.0:
-            return 120.0
-        if low <= -180.0:
-            return -120.0
-        return (low + high) / 2.0
+        self.phi = phi or bearings
+        self._middle = [_representative(bearings, i) for i in range(bearings.size)]
+        self._phi_middle = [_representative(self.phi, i) for i in range(self.phi.size)]
 
     def angle(self, index: int) -> float:
         """The representative bearing of a state, degrees."""
         return self._middle[index]
+
+    def phi_angle(self, index: int) -> float:
+        """The representative goal-minus-box angle of a phi state, degrees."""
+        return self._phi_middle[index]
 
     @staticmethod
     def steer(aim_deg: float, *, fine: bool = False) -> str:
@@ -83,21 +115,18 @@ class SteeringRules:
             return "moveF"
         if size <= 20.0:
             return "moveFFL" if left else "moveFFR"
-        if size <= 45.0:
+        if size <= 70.0:
             return "moveFL" if left else "moveFR"
         return "turnL" if left else "turnR"
 
-    # The rules read only the discrete state, as a learned table would.
-
     def move_to_position(self, p: Percept, state: Hashable) -> str:
-        """Head for the line behind the box: off the box's bearing, away from the goal's."""
-        gamma, delta, band = cast(tuple[int, int, int], state)
-        if UNKNOWN_INDEX in (gamma, delta):
+        """Head off the box's bearing, away from the goal's, onto the line behind the box."""
+        gamma, phi, band = cast(tuple[int, int, int], state)
+        if UNKNOWN_INDEX in (gamma, phi):
             return "turnL"
-        box, goal = self.angle(gamma), self.angle(delta)
         gain = 2.0 if band == 2 else 3.0
-        offset = max(-90.0, min(90.0, gain * (goal - box)))
-        return self.steer(box - offset)
+        offset = max(-90.0, min(90.0, gain * self.phi_angle(phi)))
+        return self.steer(self.angle(gamma) - offset)
 
     def turn(self, p: Percept, state: Hashable) -> str:
         """Turn on the spot toward the box."""
@@ -108,12 +137,22 @@ class SteeringRules:
 
     def push(self, p: Percept, state: Hashable) -> str:
         """Drive into the box, steering to keep it on the line to the goal."""
-        gamma, delta, _band = cast(tuple[int, int, int], state)
+        gamma, phi, _band = cast(tuple[int, int, int], state)
         if gamma == UNKNOWN_INDEX:
             return "moveF"
-        box = self.angle(gamma)
-        goal = box if delta == UNKNOWN_INDEX else self.angle(delta)
-        return self.steer(box - 0.7 * (goal - box), fine=True)
+        offset = 0.0 if phi == UNKNOWN_INDEX else 0.7 * self.phi_angle(phi)
+        return self.steer(self.angle(gamma) - offset, fine=True)
+
+
+def _representative(states: BearingStates, index: int) -> float:
+    low, high = states.bounds_deg(index)
+    if index == states.centre_index:
+        return 0.0
+    if high >= 180.0:
+        return 120.0
+    if low <= -180.0:
+        return -120.0
+    return (low + high) / 2.0
 
 
 def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: float,
@@ -126,7 +165,9 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
     ``repertoires`` gives each learned pattern's primitive indices (default: all of them).
     """
     geo = geo or PbigGeometry(config)
-    rules = SteeringRules(bearings)
+    phi = BearingStates(tuple(float(e) for e in config.phi_edges_deg))
+    states = PbigStates(bearings, phi)
+    rules = SteeringRules(bearings, phi)
     search_kw: dict[str, Any] = {"pan_min_deg": pan_min_deg, "pan_max_deg": pan_max_deg,
                                  "tilt_deg": tilt_deg,
                                  "pan_speed_deg_s": config.search_pan_speed_deg_s}
@@ -134,6 +175,11 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
         "move-to-the-position": geo.aligned,
         "turn": geo.facing,
         "push": geo.box_in_goal,
+    }
+    state_fn = {
+        "move-to-the-position": states.move_to,
+        "turn": states.turn,
+        "push": states.push,
     }
     hand_rule = {
         "move-to-the-position": rules.move_to_position,
@@ -146,9 +192,9 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
     }
     for name in LEARNED_PBIG:
         if learners is None:
-            patterns[name] = HandPattern(name, pbig_state, reward[name], hand_rule[name])
+            patterns[name] = HandPattern(name, state_fn[name], reward[name], hand_rule[name])
         else:
             actions = None if repertoires is None else repertoires.get(name)
-            patterns[name] = LearnedPattern(name, pbig_state, reward[name], learners[name],
-                                            actions)
+            patterns[name] = LearnedPattern(name, state_fn[name], reward[name],
+                                            learners[name], actions)
     return patterns

@@ -9,11 +9,12 @@ from robotd.asm.filters import PbigGeometry, pbig_filters
 from robotd.asm.gaze import GazeController
 from robotd.asm.layer import ActionPatternLayer, PatternStatus
 from robotd.asm.pattern import HandPattern, LearnedPattern
-from robotd.asm.pbig import SteeringRules, build_patterns, pbig_state
+from robotd.asm.pbig import PbigStates, SteeringRules, build_patterns
 from robotd.asm.primitives import PrimitiveSet
 from robotd.asm.search import SearchPattern
 from robotd.config import ActionsConfig, AsmConfig
 from robotd.learn import SPQL
+from robotd.vision.statespace import BearingStates
 
 from asm_helpers import BANDS, BEARINGS, percept
 
@@ -143,25 +144,33 @@ def test_pbig_geometry_and_filters() -> None:
     assert not GEO.aligned(percept(box=(2.0, 2.0), goal=(1.0, 1.0)))
 
 
-def test_pbig_state_is_plain_and_marks_unknowns() -> None:
-    state = pbig_state(percept(box=(0.0, 0.2), goal=(None, None)))
+PHI = BearingStates(AsmConfig().phi_edges_deg)
+STATES = PbigStates(BEARINGS, PHI)
+
+
+def test_pattern_states_are_plain_and_mark_unknowns() -> None:
+    state = STATES.move_to(percept(box=(0.0, 0.2), goal=(None, None)))
     assert state == (BEARINGS.centre_index, -1, BANDS.index(0.2))
     assert msgpack.unpackb(msgpack.packb(state)) == list(state)
+    behind = STATES.move_to(percept(box=(30.0, 0.5), goal=(31.0, 1.5)))
+    assert behind[1] == PHI.centre_index  # phi 0: the goal right behind the box
+    assert STATES.turn(percept(box=(-30.0, 0.5))) == (BEARINGS.index(-30.0),)
+    assert STATES.push(percept(box=(0.0, 0.2), goal=(0.0, 0.5)))[2] == BANDS.index(0.5)
 
 
 def test_hand_rules_turn_toward_the_box_and_circle_to_get_behind_it() -> None:
-    rules = SteeringRules(BEARINGS)
+    rules = SteeringRules(BEARINGS, PHI)
     left = percept(box=(25.0, 0.5), goal=(28.0, 1.5))
-    assert rules.turn(left, pbig_state(left)) == "turnL"
+    assert rules.turn(left, STATES.turn(left)) == "turnL"
     right = percept(box=(-25.0, 0.5), goal=(-28.0, 1.5))
-    assert rules.turn(right, pbig_state(right)) == "turnR"
+    assert rules.turn(right, STATES.turn(right)) == "turnR"
     # goal left of the box: the robot must move right to get onto the goal-box line
     p = percept(box=(0.0, 0.5), goal=(40.0, 1.5))
-    assert rules.move_to_position(p, pbig_state(p)) in ("moveFR", "turnR", "moveFFR")
+    assert rules.move_to_position(p, STATES.move_to(p)) in ("moveFR", "turnR", "moveFFR")
     p = percept(box=(0.0, 0.5), goal=(-40.0, 1.5))
-    assert rules.move_to_position(p, pbig_state(p)) in ("moveFL", "turnL", "moveFFL")
+    assert rules.move_to_position(p, STATES.move_to(p)) in ("moveFL", "turnL", "moveFFL")
     straight = percept(box=(0.0, 0.3), goal=(0.0, 1.5))
-    assert rules.push(straight, pbig_state(straight)) == "moveF"
+    assert rules.push(straight, STATES.push(straight)) == "moveF"
 
 
 def test_build_patterns_hand_or_learned() -> None:
