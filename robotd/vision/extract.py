@@ -6,7 +6,8 @@ light intensity ... the center of gravity is mapped to a relative object angle a
 
 1. one ``cvtColor`` to HSV (into a buffer kept between frames);
 2. per object one ``inRange`` into its own mask (two and an OR for a hue range that wraps
-   around 180, as red does);
+   around 180, as red does); on 32-bit x86 (the robot's Debian OpenCV, built without SIMD)
+   one lookup pass for all objects instead (:mod:`robotd.vision.hsv_lut`: the same masks);
 3. clean-up (``VisionConfig.cleanup``, see docs/vision.md for the measurements behind the
    default): ``"roi"`` labels the raw mask and opens only the region of a ragged candidate
    blob (a compact one is taken as it is); ``"frame"`` opens the whole mask first; ``"none"``
@@ -37,6 +38,7 @@ from robotd.errors import VisionInputError
 from robotd.hal.camera_model import PinholeCamera
 from robotd.vision.detection import Detection
 from robotd.vision.geometry import HeadGeometry
+from robotd.vision.hsv_lut import LOOKUP_IS_FASTER, HsvRangeMasks
 
 # How many of the largest raw components are tried when opening shrinks the first below the
 # minimum area (a cloud of speckle that happened to touch): beyond three it is noise anyway.
@@ -117,6 +119,8 @@ class ObjectExtractor:
         self._raw = np.empty((n, h, w), dtype=np.uint8)
         self._opened = np.empty((n, h, w), dtype=np.uint8) if vision.cleanup == "frame" else None
         self._wrap = np.empty((h, w), dtype=np.uint8)
+        self._lookup = (HsvRangeMasks([r.bounds for r in self._ranges], (h, w))
+                        if LOOKUP_IS_FASTER else None)
         self._labels_flat = np.empty(h * w, dtype=np.int32)
         # Scratch for the region of one blob (reshaped views of it, never reallocated).
         self._roi_a = np.empty(h * w, dtype=np.bool_)
@@ -156,6 +160,8 @@ class ObjectExtractor:
         """
         image = self.check_image(image_bgr)
         cv2.cvtColor(image, cv2.COLOR_BGR2HSV, dst=self._hsv)
+        if self._lookup is not None:
+            self._lookup.fill(self._hsv, self._raw)
         masks = [self._segment(i, colour) for i, colour in enumerate(self._ranges)]
         self._has_frame = True
         detections: list[Detection] = []
@@ -199,11 +205,12 @@ class ObjectExtractor:
 
     def _segment(self, i: int, colour: _ColourRange) -> npt.NDArray[np.uint8]:
         raw: npt.NDArray[np.uint8] = self._raw[i]
-        (lo, hi), *rest = colour.bounds
-        cv2.inRange(self._hsv, lo, hi, dst=raw)
-        for lo2, hi2 in rest:
-            cv2.inRange(self._hsv, lo2, hi2, dst=self._wrap)
-            cv2.bitwise_or(raw, self._wrap, dst=raw)
+        if self._lookup is None:  # else the lookup pass has filled every object's mask
+            (lo, hi), *rest = colour.bounds
+            cv2.inRange(self._hsv, lo, hi, dst=raw)
+            for lo2, hi2 in rest:
+                cv2.inRange(self._hsv, lo2, hi2, dst=self._wrap)
+                cv2.bitwise_or(raw, self._wrap, dst=raw)
         if self._opened is None:
             return raw
         opened: npt.NDArray[np.uint8] = self._opened[i]
