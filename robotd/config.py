@@ -377,6 +377,9 @@ class LearnConfig:
     reward_threshold: float = 0.5
     max_ltm_edges: int = 20000
     planning_steps: int = 10  # Dyna-Q's simulated backups per real step
+    # An escaped (failed) trial's values are discarded, as in the paper; its observations
+    # (SPQL's LTM, Dyna-Q's model) are kept: the world did what it did (docs/asm.md).
+    keep_memory_of_failures: bool = True
 
     def __post_init__(self) -> None:
         _check(0 < self.alpha <= 1, "alpha", self.alpha, "must be in (0, 1]")

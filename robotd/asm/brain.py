@@ -70,7 +70,9 @@ class AsmBrain:
         self.patterns = build_patterns(asm, self.bearings, pan_min_deg=pt.pan_min_deg,
                                        pan_max_deg=pt.pan_max_deg,
                                        tilt_deg=config.camera.tilt_deg, learners=learners,
-                                       repertoires=self.repertoires, geo=self.geometry)
+                                       repertoires=self.repertoires, geo=self.geometry,
+                                       keep_memory_of_failures=(
+                                           config.learn.keep_memory_of_failures))
         gaze = GazeController(pan_min_deg=pt.pan_min_deg, pan_max_deg=pt.pan_max_deg,
                               tilt_deg=config.camera.tilt_deg, dwell_s=asm.gaze_dwell_s)
         self.layer = ActionPatternLayer(self.primitives, self.patterns, gaze,
@@ -189,8 +191,13 @@ class AsmBrain:
             self.fired_by = None
             return
         key = (task.name, dbm.pf, dbm.pattern) if dbm is not None else None
-        failure = self.plan_learner.failure(task, dbm, self._repeats[key] if key else 0)
-        if dbm is not None and (failure is None or self.mode != "learn" or situation is None):
+        repeats = self._repeats[key] if key else 0
+        useless = dbm is not None and self._done_already(dbm.pattern, percept)
+        if useless:  # its pattern has nothing left to do here: as if it had failed again
+            repeats = self.plan_learner.repeat_limit
+        failure = self.plan_learner.failure(task, dbm, repeats)
+        if dbm is not None and not useless and (failure is None or self.mode != "learn"
+                                                or situation is None):
             self._fire(percept, dbm.pattern, dbm.pf, dbm, task)  # run mode keeps to its plan
             return
         if situation is None or self.mode != "learn":
@@ -205,8 +212,14 @@ class AsmBrain:
             self._repeats[key] = 0
         if self._no_progress is not None and self._no_progress[0] == situation:
             avoid.add(self._no_progress[1])
+        avoid.update(n for n in self.plan_learner.patterns if self._done_already(n, percept))
         pf, pattern = self.plan_learner.explore([situation], avoid=avoid)
         self._fire(percept, pattern, pf, None, task)
+
+    def _done_already(self, pattern: str, percept: Percept) -> bool:
+        """Whether a pattern is in its reward state already (firing it would do nothing)."""
+        known = self.patterns.get(pattern)
+        return known is None or known.reached(percept)
 
     def _firing_continues(self, percept: Percept, released: frozenset[str]) -> bool:
         """Whether the firing in progress goes on (see :meth:`_decide`)."""

@@ -83,9 +83,11 @@ class LearnedPattern(ActionPattern):
     learned = True
 
     def __init__(self, name: str, state_fn: StateFn, reward_fn: RewardFn,
-                 learner: TabularLearner, actions: tuple[int, ...] | None = None) -> None:
+                 learner: TabularLearner, actions: tuple[int, ...] | None = None, *,
+                 keep_memory_of_failures: bool = True) -> None:
         super().__init__(name, state_fn, reward_fn)
         self.learner = learner
+        self.keep_memory_of_failures = keep_memory_of_failures
         self.actions = actions if actions is not None else tuple(range(learner.n_actions))
         if len(self.actions) != learner.n_actions:
             raise ValueError(f"pattern {name!r}: {len(self.actions)} actions for a learner "
@@ -107,9 +109,9 @@ class LearnedPattern(ActionPattern):
             self.learner.begin_episode()
 
     def end_episode(self, keep: bool) -> None:
-        """Commit or roll back the trial."""
+        """Commit or roll back the trial (a rolled-back one may leave its observations)."""
         if self.learner.episode_open:
-            self.learner.end_episode(keep=keep)
+            self.learner.end_episode(keep=keep, keep_memory=self.keep_memory_of_failures)
 
     def table_size(self) -> int:
         """States with tuples."""

@@ -159,7 +159,8 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
                    pan_max_deg: float, tilt_deg: float,
                    learners: dict[str, TabularLearner] | None,
                    repertoires: dict[str, tuple[int, ...]] | None = None,
-                   geo: PbigGeometry | None = None) -> dict[str, ActionPattern]:
+                   geo: PbigGeometry | None = None,
+                   keep_memory_of_failures: bool = True) -> dict[str, ActionPattern]:
     """Every action pattern by name; ``learners`` None means hand-coded PBIG patterns.
 
     ``repertoires`` gives each learned pattern's primitive indices (default: all of them).
@@ -195,6 +196,7 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
             patterns[name] = HandPattern(name, state_fn[name], reward[name], hand_rule[name])
         else:
             actions = None if repertoires is None else repertoires.get(name)
-            patterns[name] = LearnedPattern(name, state_fn[name], reward[name],
-                                            learners[name], actions)
+            patterns[name] = LearnedPattern(
+                name, state_fn[name], reward[name], learners[name], actions,
+                keep_memory_of_failures=keep_memory_of_failures)
     return patterns

@@ -205,12 +205,14 @@ class TabularLearner:
         self._begin_extra()
         self._episode_open = True
 
-    def end_episode(self, keep: bool = True) -> None:
+    def end_episode(self, keep: bool = True, *, keep_memory: bool = False) -> None:
         """Close the episode: keep what it learned, or (``keep=False``) undo all of it.
 
         Undoing restores the values, visit counts and memories exactly as they were at
         :meth:`begin_episode`; the work counters (``n_updates``, ``n_steps``) stay, because the
-        work was done.
+        work was done.  With ``keep_memory=True`` an undone episode's *observations* stay
+        (SPQL's LTM, rewards and goals; Dyna-Q's model) while its values go: what the world
+        did is true even of a failed trial, what the agent concluded from it is not kept.
         """
         if not self._episode_open:
             raise LearnError("end_episode: no episode is open (call begin_episode first)")
@@ -220,7 +222,10 @@ class TabularLearner:
             self.n_episodes += 1
         else:
             self._table.rollback()
-            self._rollback_extra()
+            if keep_memory:
+                self._commit_extra()
+            else:
+                self._rollback_extra()
             self.n_discarded += 1
         self._episode_open = False
 

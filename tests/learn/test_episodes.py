@@ -80,3 +80,21 @@ def test_episode_calls_out_of_order_are_errors(cls):
         agent.load_state_dict(agent.state_dict())
     agent.end_episode(keep=True)
     assert not agent.episode_open
+
+
+@pytest.mark.parametrize("cls", LEARNERS)
+def test_keep_memory_discards_the_values_but_keeps_the_observations(cls):
+    agent = cls(n_actions=3, seed=1)
+    random_steps(agent, 300, seed=1)
+    before = agent.state_dict()
+    agent.begin_episode()
+    random_steps(agent, 300, seed=2)
+    observed = agent.state_dict()  # the open episode is not exported: read the memory now
+    agent.end_episode(keep=False, keep_memory=True)
+    after = agent.state_dict()
+    assert after["q"] == before["q"]  # values: as if the episode never happened
+    if "ltm" in after:
+        assert len(after["ltm"]) > len(before["ltm"])
+    if "model" in after:
+        assert len(after["model"]) > len(before["model"])
+    assert observed["q"] == before["q"]
