@@ -155,6 +155,10 @@ class Daemon:
         self.notifier.stopping()
         if self.hal is not None:
             self.hal.close()  # stops the wheels first
+        if self.brain is not None and self.autosaver is not None:
+            self.brain.commit_episode()
+            if self.brain.changes() != self._saved_changes:
+                self.autosaver.mark_dirty()
         if self.autosaver is not None and not self.autosaver.close(
                 self._snapshot if self.brain else None, timeout_s=SHUTDOWN_SAVE_TIMEOUT_S):
             log.error("the last save did not finish within %.1f s", SHUTDOWN_SAVE_TIMEOUT_S)
@@ -331,8 +335,7 @@ class Daemon:
         self._saves = still
 
     def _table_event(self, kind: str, detail: dict[str, Any]) -> None:
-        message = str(detail.get("message", kind))
-        log.warning("tables: %s", message)
+        message = str(detail.get("message", kind))  # robotd.persist has logged it already
         data = {k: v for k, v in detail.items() if k != "message"}
         self._event(kind, message, level="warning", **data)
 

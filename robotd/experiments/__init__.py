@@ -1,0 +1,1 @@
+"""The paper's experiments on the simulator: Table I (``pbig``) and Table II (``plan``)."""
