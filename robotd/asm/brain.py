@@ -103,7 +103,6 @@ class AsmBrain:
         self.outcomes: Counter[str] = Counter()
         self._changes_base = 0
         self.episodic = True
-        self.layer.begin_episode()
 
     def _repertoires(self, named: dict[str, tuple[str, ...]]) -> dict[str, tuple[int, ...]]:
         """Each learned pattern's primitive indices, checked against the primitive set."""
@@ -131,10 +130,8 @@ class AsmBrain:
         if episodic == self.episodic:
             return
         self.episodic = episodic
-        if episodic:
-            self.layer.begin_episode()
-        else:
-            self.layer.end_episode(True, None)
+        self.layer.commit()
+        self.layer.episodic = episodic
 
     # --- the tick -----------------------------------------------------------------------------
 
@@ -285,15 +282,10 @@ class AsmBrain:
         self.outcomes[outcome.value] += 1
         self.episodes += 1
         self.reset()
-        if self.episodic:
-            self.layer.begin_episode()
 
     def commit_episode(self) -> None:
         """Keep what the episode in progress has taught so far (a shutdown is no escape)."""
-        for pattern in self.patterns.values():
-            pattern.end_episode(True)
-            if self.episodic:
-                pattern.begin_episode()
+        self.layer.commit()
 
     def reset(self) -> None:
         """Forget the episode in progress (not what was learned)."""
@@ -345,12 +337,11 @@ class AsmBrain:
         """
         try:
             tables = state.get("tables", {})
+            self.layer.suspend_journal()  # a learner loads only between episodes
             for name, pattern in self.learned_patterns().items():
                 if name in tables:
-                    pattern.end_episode(True)  # a learner loads only between episodes
                     pattern.learner.load_state_dict(tables[name])
-                    if self.episodic:
-                        pattern.begin_episode()
+            self.layer.resume_journal()
             if "plan" in tables:
                 self.plan_learner.learner.load_state_dict(tables["plan"])
             trees = state.get("plan", {})

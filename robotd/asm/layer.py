@@ -70,6 +70,34 @@ class ActionPatternLayer:
         self._until_s = float("-inf")
         self._pending: tuple[Hashable, int] | None = None  # (state, action) awaiting s'
         self._steps_this_firing = 0
+        #: journal each firing of a learned pattern, so that an escape during it can be
+        #: discarded (the simulator's episodes); off on the real robot, where nothing ends
+        self.episodic = True
+        self._journaled: ActionPattern | None = None
+
+    def _open_journal(self, pattern: ActionPattern) -> None:
+        if self.learning and self.episodic and pattern.learned:
+            pattern.begin_episode()
+            self._journaled = pattern
+
+    def _close_journal(self, keep: bool) -> None:
+        pattern, self._journaled = self._journaled, None
+        if pattern is not None:
+            pattern.end_episode(keep)
+
+    def commit(self) -> None:
+        """Keep what the firing in progress has taught so far (and go on journaling it)."""
+        self.suspend_journal()
+        self.resume_journal()
+
+    def suspend_journal(self) -> None:
+        """Keep the firing's changes and stop journaling (e.g. to load tables)."""
+        self._close_journal(True)
+
+    def resume_journal(self) -> None:
+        """Journal the running firing again from here on."""
+        if self.active is not None and self.status is PatternStatus.RUNNING:
+            self._open_journal(self.patterns[self.active])
 
     def reset(self) -> None:
         """Stop and forget the firing in progress (a new episode)."""
@@ -100,10 +128,12 @@ class ActionPatternLayer:
         if name == self.active and self.status is PatternStatus.RUNNING:
             return
         self._close_pending(percept, reached=False)
+        self._close_journal(True)
         if self.active is not None and self.active != name:
             self.patterns[self.active].reset()
         self.active = name
         self.status = PatternStatus.RUNNING
+        self._open_journal(self.patterns[name])
         self._steps_this_firing = 0
         self._until_s = float("-inf")  # choose at once
         self.activations[name] += 1
@@ -111,6 +141,7 @@ class ActionPatternLayer:
     def idle(self, percept: Percept) -> None:
         """Stop performing anything (the plan has nothing to fire)."""
         self._close_pending(percept, reached=False)
+        self._close_journal(True)
         self.active = None
         self.status = PatternStatus.IDLE
         self._current = STOP
@@ -140,12 +171,14 @@ class ActionPatternLayer:
         if pattern.reached(percept):
             self.rewards[pattern.name] += 1
             self._close_pending(percept, reached=True)
+            self._close_journal(True)  # a successful sequence: it is the pattern now (IV.D)
             self.status = PatternStatus.REACHED
             self._current = STOP
             self._until_s = float("-inf")
             return
         self._close_pending(percept, reached=False)
         if self._steps_this_firing >= self.step_limit:
+            self._close_journal(True)  # no escape: what it saw and did stays learned
             self.status = PatternStatus.GAVE_UP
             self._current = STOP
             self._until_s = float("-inf")
@@ -175,17 +208,15 @@ class ActionPatternLayer:
         return MotorCommand(primitive.left_mm_s, primitive.right_mm_s, head[0], head[1],
                             primitive.name)
 
-    def begin_episode(self) -> None:
-        """A trial starts: the learned patterns journal it."""
-        if self.learning:
-            for pattern in self.patterns.values():
-                pattern.begin_episode()
-
     def end_episode(self, keep: bool, percept: Percept | None = None) -> None:
-        """A trial ended: close the last transition, commit or discard what it taught."""
+        """A trial ended: close the last transition, keep or discard the firing in progress.
+
+        Only the firing under way when the trial failed is discarded (``keep=False``): the
+        firings before it reached their reward states or ended without a failure, and what
+        they taught stays, as the paper learns each pattern from its own successful sequence.
+        """
         if percept is not None and self.active is not None:
             self._close_pending(percept, reached=self.patterns[self.active].reached(percept))
         else:
             self._pending = None
-        for pattern in self.patterns.values():
-            pattern.end_episode(keep)
+        self._close_journal(keep)

@@ -88,17 +88,25 @@ def test_a_pattern_gives_up_after_its_step_limit() -> None:
     assert layer.steps["p"] == 3
 
 
-def test_an_escaped_trial_is_rolled_back() -> None:
+def test_an_escape_discards_the_firing_in_progress_but_not_a_finished_one() -> None:
     learner = SPQL(n_actions=len(PRIMITIVES), seed=0)
-    pattern = LearnedPattern("p", lambda p: "s", lambda p: False, learner)
-    layer = make_layer({"p": pattern})
-    layer.begin_episode()
+    done = {"now": False}
+    pattern = LearnedPattern("p", lambda p: "g" if done["now"] else "s",
+                             lambda p: done["now"], learner, keep_memory_of_failures=False)
+    layer = make_layer({"p": pattern}, step_limit=100)
     layer.fire("p", percept(0.0))
-    for t in range(4):
+    for t in range(3):
         layer.tick(percept(t * 0.5))
-    assert len(learner) > 0
+    done["now"] = True
+    assert layer.tick(percept(1.5)).status is PatternStatus.REACHED  # this firing is kept
+    kept = learner.state_dict()["q"]
+    done["now"] = False
+    layer.fire("p", percept(2.0))  # a second firing, then the trial fails
+    for t in range(3):
+        layer.tick(percept(2.0 + t * 0.5))
     layer.end_episode(keep=False)
-    assert len(learner) == 0 and learner.n_discarded == 1
+    assert learner.state_dict()["q"] == kept and learner.n_discarded == 1
+    assert learner.n_episodes == 1
 
 
 def test_search_sweeps_the_head_and_stands_still_then_turns() -> None:
