@@ -383,7 +383,7 @@ class Daemon:
 
     def health(self) -> dict[str, Any]:
         """The fields of the ``health`` topic (docs/telemetry.md)."""
-        summary = self.stats.summary_ms()["total"]
+        summary = self.stats.stage_ms("total")  # not summary_ms(): 1.8 ms of sorting on i386
         power = self._last_power
         return {
             "tick": self.tick_count,
