@@ -401,8 +401,7 @@ class LearnConfig:
 
 def _default_repertoires() -> dict[str, tuple[str, ...]]:
     return {
-        "move-to-the-position": ("moveF", "moveFFL", "moveFFR", "moveFL", "moveFR", "turnL",
-                                 "turnR"),
+        "move-to-the-position": ("moveF", "moveFFL", "moveFFR", "moveFL", "moveFR"),
         "turn": ("turnL", "turnR"),
         "push": ("moveF", "moveFFL", "moveFFR"),
     }
@@ -426,9 +425,9 @@ class AsmConfig:
     # The sectors of the goal's bearing relative to the box's (phi = delta - gamma), the
     # sensory variable of walking onto the goal-box line; mirrored like the bearing states.
     phi_edges_deg: tuple[float, ...] = (4.0, 10.0, 20.0, 40.0, 80.0)
-    align_tol_deg: float = 8.0
+    align_tol_deg: float = 10.0
     face_tol_deg: float = 8.0
-    position_distance_m: float = 0.7
+    position_distance_m: float = 1.0
     pattern_step_limit: int = 60  # primitive actions before a pattern gives up (failure)
     gaze_dwell_s: float = 0.6  # how long the head looks at one object before the other
     search_pan_speed_deg_s: float = 120.0

@@ -106,8 +106,8 @@ class SteeringRules:
         return self._phi_middle[index]
 
     @staticmethod
-    def steer(aim_deg: float, *, fine: bool = False) -> str:
-        """The primitive that heads toward a bearing."""
+    def steer(aim_deg: float, *, fine: bool = False, turns: bool = True) -> str:
+        """The primitive that heads toward a bearing (``turns``: may turn on the spot)."""
         straight = 4.0 if fine else 6.0
         left = aim_deg > 0
         size = abs(aim_deg)
@@ -115,7 +115,7 @@ class SteeringRules:
             return "moveF"
         if size <= 20.0:
             return "moveFFL" if left else "moveFFR"
-        if size <= 70.0:
+        if size <= 70.0 or not turns:
             return "moveFL" if left else "moveFR"
         return "turnL" if left else "turnR"
 
@@ -126,7 +126,7 @@ class SteeringRules:
             return "turnL"
         gain = 2.0 if band == 2 else 3.0
         offset = max(-90.0, min(90.0, gain * self.phi_angle(phi)))
-        return self.steer(self.angle(gamma) - offset)
+        return self.steer(self.angle(gamma) - offset, turns=False)
 
     def turn(self, p: Percept, state: Hashable) -> str:
         """Turn on the spot toward the box."""
