@@ -217,6 +217,9 @@ class VisionConfig:
     cleanup: Literal["roi", "frame", "none"] = "roi"
     open_kernel_px: int = 3  # morphological opening removes speckle noise smaller than this
     head_forward_mm: float = 40.0
+    # OpenCV's worker threads: 1 for a daemon on one core (a thread pool's hand-offs cost more
+    # than they save on 320x240 masks, and add jitter); 0 leaves OpenCV's own default.
+    opencv_threads: int = 1
 
     def __post_init__(self) -> None:
         _check(bool(self.objects), "objects", self.objects, "must name at least one object")
@@ -227,6 +230,8 @@ class VisionConfig:
                "must be in [1, 15]")
         _check(-500 <= self.head_forward_mm <= 500, "head_forward_mm", self.head_forward_mm,
                "must be within +-500")
+        _check(0 <= self.opencv_threads <= 64, "opencv_threads", self.opencv_threads,
+               "must be in [0, 64]")
 
 
 def _increasing(values: tuple[float, ...]) -> bool:

@@ -104,6 +104,8 @@ class ObjectExtractor:
                  camera_height_mm: float = 250.0, tilt_deg: float = -20.0) -> None:
         self.vision = vision
         self.camera = camera
+        if vision.opencv_threads > 0:
+            cv2.setNumThreads(vision.opencv_threads)  # process-wide: set once, here
         self.head = HeadGeometry(camera, height_m=camera_height_mm / 1000.0, tilt_deg=tilt_deg,
                                  forward_m=vision.head_forward_mm / 1000.0)
         self._ranges = tuple(_colour_range(label, colour)
@@ -227,17 +229,7 @@ class ObjectExtractor:
         # frame, at a fraction of the cost when the object is small.
         rx, ry, rw, rh = cv2.boundingRect(mask)
         labels = self._labels_flat[: rw * rh].reshape(rh, rw)
-        # OpenCV's thread pool costs more than it saves on a small region (measured: 19 vs
-        # 30 us for a blob's box here); only a region as large as a frame quarter is worth it.
-        threads = cv2.getNumThreads()
-        single = threads > 1 and rw * rh < self._labels_flat.size // 4
-        if single:
-            cv2.setNumThreads(1)
-        try:
-            return self._label_region(mask, labels, min_area_px, rx, ry)
-        finally:
-            if single:
-                cv2.setNumThreads(threads)
+        return self._label_region(mask, labels, min_area_px, rx, ry)
 
     def _label_region(self, mask: npt.NDArray[np.uint8], labels: npt.NDArray[np.int32],
                       min_area_px: int, rx: int, ry: int) -> _Blob | None:
