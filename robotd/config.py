@@ -424,6 +424,7 @@ class AsmConfig:
     """
 
     plan: Literal["designed", "pbig", "innate"] = "designed"  # the starting plan (asm/plans.py)
+    learn_plan: bool = True  # learn DBMs on plan failures (III.B); off: the plan stays as given
     # Each learned pattern's repertoire: the primitive actions its tuples may hold (the
     # restricted search space of the paper's IV.D; see docs/asm.md).
     pattern_actions: dict[str, tuple[str, ...]] = field(default_factory=_default_repertoires)

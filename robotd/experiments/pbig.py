@@ -36,7 +36,9 @@ EVAL_REPEATS = 2  # evaluation episodes per start
 
 
 def _experiment_config(config: Config, learner: str) -> Config:
-    return with_overrides(config, learn={"learner": learner}, asm={"plan": "pbig"})
+    # The DBM tree of IV.D is pre-designed: only the action patterns learn here.
+    return with_overrides(config, learn={"learner": learner},
+                          asm={"plan": "pbig", "learn_plan": False})
 
 
 def _load_tables(path: str, brain: AsmBrain) -> None:
