@@ -193,11 +193,12 @@ class AsmBrain:
         if useless:  # its pattern has nothing left to do here: as if it had failed again
             repeats = self.plan_learner.repeat_limit
         failure = self.plan_learner.failure(task, dbm, repeats)
-        if dbm is not None and not useless and (failure is None or self.mode != "learn"
+        learning_plan = self.mode == "learn" and self.config.asm.learn_plan
+        if dbm is not None and not useless and (failure is None or not learning_plan
                                                 or situation is None):
             self._fire(percept, dbm.pattern, dbm.pf, dbm, task)  # run mode keeps to its plan
             return
-        if situation is None or self.mode != "learn":
+        if situation is None or not learning_plan:
             self.layer.idle(percept)
             self.fired_by = None
             return
