@@ -406,7 +406,8 @@ class LearnConfig:
 
 def _default_repertoires() -> dict[str, tuple[str, ...]]:
     return {
-        "move-to-the-position": ("moveF", "moveFFL", "moveFFR", "moveFL", "moveFR"),
+        "move-to-the-position": ("moveF", "moveFFL", "moveFFR", "moveFL", "moveFR", "turnL",
+                                 "turnR"),
         "turn": ("turnL", "turnR"),
         "push": ("moveF", "moveFFL", "moveFFR"),
     }
