@@ -84,13 +84,25 @@ LAB_MARGIN_M = 1.0  # the lab room's walls stand this far beyond the playground
 ROOM = Rect(-LAB_MARGIN_M, -LAB_MARGIN_M, 2.0 + LAB_MARGIN_M, 2.0 + LAB_MARGIN_M)
 ROOM_WALL_HEIGHT_M = 2.0
 
-# The walls do not overlap (the north wall covers both northern corners), so that any two of
-# them are separated by a line: the renderer's depth order relies on it.
+# The south wall has a doorway in its middle onto the lab floor: the way a robot (or a
+# pushed box) escapes the playground, as in the paper where the robot "often escaped".  With
+# the whole south side open, a robot exploring from scratch escaped in most trials before it
+# learned anything; with a door it must find the way out first.
+DOOR_X_MIN_M = 0.70
+DOOR_X_MAX_M = 1.30
+
+# The walls do not overlap (the north wall covers both northern corners, the south walls both
+# southern ones), so that any two of them are separated by a line: the renderer's depth order
+# relies on it.
 WALLS: tuple[Wall, ...] = (
     Wall("west", Rect(-WALL_THICKNESS_M, 0.0, 0.0, 2.0), WALL_HEIGHT_M),
     Wall("north", Rect(-WALL_THICKNESS_M, 2.0, 2.0 + WALL_THICKNESS_M, 2.0 + WALL_THICKNESS_M),
          WALL_HEIGHT_M),
     Wall("east", Rect(2.0, 0.0, 2.0 + WALL_THICKNESS_M, 2.0), WALL_HEIGHT_M),
+    Wall("south-west", Rect(-WALL_THICKNESS_M, -WALL_THICKNESS_M, DOOR_X_MIN_M, 0.0),
+         WALL_HEIGHT_M),
+    Wall("south-east", Rect(DOOR_X_MAX_M, -WALL_THICKNESS_M, 2.0 + WALL_THICKNESS_M, 0.0),
+         WALL_HEIGHT_M),
 )
 
 # The goal: a blue floor region against the middle of the north wall, with a blue panel on the
