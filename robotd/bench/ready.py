@@ -1,0 +1,171 @@
+"""Start to READY=1: ``robotd run`` against a process that only imports the robot's libraries.
+
+The bench plays systemd: it binds a ``NOTIFY_SOCKET`` datagram socket and times, from the
+spawn, the arrival of ``READY=1`` from
+
+* the daemon: ``robotd run --hal sim://pbig`` (the console script, built-in defaults, its
+  tables in a state folder kept across repeats, as a robot restarting), which says READY=1
+  once its tables, sockets and devices are up; it is then stopped with SIGTERM;
+* the bare-imports process: ``python -c "import numpy, cv2, zmq, msgpack, serial"`` that then
+  sends ``READY=1`` to the same socket itself.
+
+The two alternate (which goes first alternates too), after one discarded warm-up each (cold
+page cache); the figures are medians over the repeats, and the ratio is both the ratio of the
+medians and the median of the per-repeat ratios.  Needs systemd-python (the ``systemd``
+extra) in the daemon's interpreter: without it the daemon never says READY=1.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from robotd.bench.procfs import BenchError, bare_imports_code, clean_env, require_linux
+from robotd.bench.realtime import DaemonProcess
+
+TARGET_RATIO = 1.5
+READY_TIMEOUT_S = 60.0
+_BARE_READY = bare_imports_code(
+    "import os, socket\n"
+    "s = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)\n"
+    "s.sendto(b'READY=1', os.environ['NOTIFY_SOCKET'])\n")
+
+Progress = Callable[[float], None]
+
+
+def _wait_ready(sock: socket.socket, started: float, process: subprocess.Popen[Any],
+                what: str, log: Callable[[], str]) -> float:
+    deadline = started + READY_TIMEOUT_S
+    while (left := deadline - time.perf_counter()) > 0:
+        sock.settimeout(min(left, 0.5))
+        try:
+            message = sock.recv(4096)
+        except TimeoutError:
+            if process.poll() is not None and process.returncode != 0:
+                raise BenchError(f"{what} exited {process.returncode} before READY=1: "
+                                 f"{log()}") from None
+            continue
+        if message.startswith(b"READY=1"):
+            return time.perf_counter() - started
+    raise BenchError(f"{what} sent no READY=1 within {READY_TIMEOUT_S:.0f} s: {log()}")
+
+
+def _drain(sock: socket.socket) -> None:
+    """Drop what a stopped daemon said after READY (STATUS=, STOPPING=1)."""
+    sock.settimeout(0.0)
+    try:
+        while True:
+            sock.recv(4096)
+    except (BlockingIOError, TimeoutError):
+        pass
+
+
+def measure(repeats: int, *, progress: Progress | None = None) -> dict[str, Any]:
+    """READY=1 times of the daemon and of the bare-imports process; see the module doc."""
+    require_linux()
+    if repeats < 1:
+        raise ValueError(f"repeats must be at least 1, got {repeats}")
+    if importlib.util.find_spec("systemd") is None:
+        raise BenchError("start to READY=1 needs systemd-python in this interpreter "
+                         "(pip install 'robotd[systemd]', or Debian's python3-systemd)")
+    times: dict[str, list[float]] = {"daemon": [], "bare": []}
+    stops: list[float] = []
+    with tempfile.TemporaryDirectory(prefix="robotd-bench-ready-") as folder:
+        root = Path(folder)
+        path = str(root / "notify.sock")
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        try:
+            sock.bind(path)
+            env = {**clean_env(), "NOTIFY_SOCKET": path}
+            daemon = DaemonProcess(root)
+            total = 2 * (repeats + 1)
+            done = 0
+            for r in range(repeats + 1):  # repeat 0 warms the page cache and is dropped
+                order = ("daemon", "bare") if r % 2 == 0 else ("bare", "daemon")
+                for kind in order:
+                    if kind == "daemon":
+                        started = time.perf_counter()
+                        daemon.start(env)
+                        assert daemon.process is not None
+                        try:
+                            took = _wait_ready(sock, started, daemon.process, "robotd run",
+                                               daemon.log_tail)
+                            code, stop_s = daemon.stop()
+                        finally:
+                            daemon.kill()
+                        if code != 0:
+                            raise BenchError(f"robotd run exited {code} on SIGTERM: "
+                                             f"{daemon.log_tail()}")
+                        stops.append(stop_s)
+                    else:
+                        started = time.perf_counter()
+                        bare = subprocess.Popen([sys.executable, "-c", _BARE_READY], env=env,
+                                                stdin=subprocess.DEVNULL,
+                                                stdout=subprocess.DEVNULL,
+                                                stderr=subprocess.PIPE)
+                        try:
+                            took = _wait_ready(sock, started, bare, "the bare-imports process",
+                                               lambda: "")
+                        finally:
+                            bare.communicate(timeout=30)
+                    _drain(sock)
+                    if r > 0:
+                        times[kind].append(took)
+                    done += 1
+                    if progress is not None:
+                        progress(done / total)
+        finally:
+            sock.close()
+            if os.path.exists(path):
+                os.unlink(path)
+    return _result(times, stops)
+
+
+def _result(times: dict[str, list[float]], stops: list[float]) -> dict[str, Any]:
+    daemon_s, bare_s = statistics.median(times["daemon"]), statistics.median(times["bare"])
+    per_repeat = [d / b for d, b in zip(times["daemon"], times["bare"], strict=True)]
+    ratio = daemon_s / bare_s
+    return {
+        "repeats": len(times["daemon"]),
+        "daemon_ms": daemon_s * 1e3,
+        "bare_ms": bare_s * 1e3,
+        "daemon_runs_ms": [t * 1e3 for t in times["daemon"]],
+        "bare_runs_ms": [t * 1e3 for t in times["bare"]],
+        "ratio": ratio,
+        "ratio_per_repeat_median": statistics.median(per_repeat),
+        "sigterm_exit_ms": statistics.median(stops) * 1e3 if stops else math.nan,
+        "targets": [{"name": "start to READY=1 / bare imports", "value": ratio,
+                     "limit": TARGET_RATIO, "unit": "x",
+                     "ok": bool(math.isfinite(ratio) and ratio <= TARGET_RATIO)}],
+    }
+
+
+def run(quick: bool = False, progress: Progress | None = None) -> dict[str, Any]:
+    """The READY=1 section: 3 repeats with ``quick``, else 9."""
+    return measure(3 if quick else 9, progress=progress)
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The result for a terminal."""
+    return "\n".join([
+        f"start to READY=1: medians of {result['repeats']} runs, interleaved, after a warm-up",
+        f"  robotd run --hal sim://pbig   {result['daemon_ms']:8.1f} ms   (SIGTERM to exit "
+        f"{result['sigterm_exit_ms']:.0f} ms)",
+        f"  bare imports, then READY=1    {result['bare_ms']:8.1f} ms",
+        f"  ratio {result['ratio']:.2f}x (per-repeat median "
+        f"{result['ratio_per_repeat_median']:.2f}x)",
+    ])
+
+
+if __name__ == "__main__":
+    print(format_table(run(quick=True)))

@@ -1,0 +1,93 @@
+"""The simulator's own share of a simulated daemon's CPU time and memory, measured apart.
+
+A daemon on ``sim://pbig`` carries the world in its process: the physics, and a renderer that
+draws each exposure and keeps a bank of sensor noise (redrawn every episode).  On the robot
+none of that exists, so the real-time figures are reported with and without this share:
+
+* :func:`cpu_ms_per_tick`: in this process, a ``sim://pbig`` HAL on simulated time driven the
+  way the daemon drives it at 10 Hz (a frame read, odometry, a wheel and a head command per
+  tick, the camera at 15 fps), the CPU time of each tick's HAL calls;
+* :func:`memory_kb`: in a child interpreter that has already imported everything the daemon
+  imports, the resident set added by opening the simulated HAL and running it for a few
+  seconds of simulated time (steady), and its peak above that (the noise bank's transient).
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import subprocess
+import sys
+import time
+
+from robotd.bench.procfs import SIM_URL, BenchError, clean_env
+
+_MEMORY_CHILD = f"""
+import json, pathlib
+import numpy, cv2, zmq, msgpack, serial
+import robotd.cli, robotd.daemon, robotd.asm.brain, robotd.control, robotd.persist
+import robotd.pipeline, robotd.telemetry, robotd.vision.extract, robotd.vision.sensors
+import sim_hal.backend, sim_hal.render
+from robotd.bench.procfs import parse_status
+from robotd.clock import SimClock
+from robotd.config import Config
+from robotd.hal.registry import create_hal, hal_settings
+
+def status():
+    m = parse_status(pathlib.Path("/proc/self/status").read_text())
+    return {{"rss_kb": m.rss_kb, "hwm_kb": m.hwm_kb}}
+
+before = status()
+clock = SimClock()
+hal = create_hal({SIM_URL!r}, hal_settings(Config(), clock))
+hal.open()
+for i in range(50):
+    clock.advance(0.1)
+    hal.camera.latest(); hal.drive.odometry(); hal.drive.set_wheel_speeds(100.0, 120.0)
+print(json.dumps({{"before": before, "after": status()}}))
+hal.close()
+"""
+
+
+def cpu_ms_per_tick(ticks: int = 300, rate_hz: float = 10.0, fps: float = 15.0) -> float:
+    """Median CPU milliseconds of the simulator's work per daemon tick (see the module doc)."""
+    from robotd.clock import SimClock
+    from robotd.config import ActionsConfig
+    from robotd.hal.registry import HalSettings, create_hal
+
+    clock = SimClock()
+    hal = create_hal(SIM_URL, HalSettings(clock=clock, camera_fps=fps))
+    speeds = [(p.left_mm_s, p.right_mm_s) for p in ActionsConfig().primitives.values()]
+    arena = hal.arena
+    samples: list[float] = []
+    hal.open()
+    try:
+        for i in range(ticks):
+            clock.advance(1.0 / rate_hz)
+            started = time.thread_time()
+            hal.camera.latest()
+            hal.drive.odometry()
+            hal.pantilt.angles()
+            hal.power.status()
+            left, right = speeds[(i // 10) % len(speeds)]  # each primitive for 1 s
+            hal.drive.set_wheel_speeds(left, right)
+            hal.pantilt.set_angles(0.0, -20.0)
+            samples.append(time.thread_time() - started)
+            if arena is not None and arena.outcome() is not None:
+                arena.reset()
+    finally:
+        hal.close()
+    return statistics.median(samples) * 1e3
+
+
+def memory_kb() -> dict[str, int]:
+    """The simulated HAL's resident set in a fully imported daemon-like child (KiB)."""
+    result = subprocess.run([sys.executable, "-c", _MEMORY_CHILD], capture_output=True,
+                            text=True, env=clean_env(), timeout=120, check=False)
+    if result.returncode != 0:
+        raise BenchError(f"the simulator memory child failed: {result.stderr.strip()[-300:]}")
+    data = json.loads(result.stdout.strip().splitlines()[-1])
+    before, after = data["before"], data["after"]
+    return {"imports_rss_kb": before["rss_kb"],
+            "steady_kb": after["rss_kb"] - before["rss_kb"],
+            "peak_kb": after["hwm_kb"] - before["rss_kb"]}
