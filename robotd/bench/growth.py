@@ -143,13 +143,17 @@ def _result(head: dict[str, Any], samples: list[dict[str, Any]], *, baseline: in
         "largest_ltm": largest_ltm,
     }
     result["targets"] = [
-        {"name": f"RSS growth {base['tick'] // 1000}k..{last['tick'] // 1000}k ticks",
+        {"name": f"RSS growth {_ticks(base['tick'])}..{_ticks(last['tick'])} ticks",
          "value": result["rss_growth_kb"] / 1024, "limit": TARGET_GROWTH_KB / 1024,
          "unit": "MB", "ok": result["rss_growth_kb"] <= TARGET_GROWTH_KB},
         {"name": "largest LTM / max_ltm_edges", "value": largest_ltm / max_edges,
          "limit": 1.0, "unit": "x", "ok": largest_ltm <= max_edges},
     ]
     return result
+
+
+def _ticks(n: int) -> str:
+    return f"{n // 1000}k" if n >= 1000 and n % 1000 == 0 else str(n)
 
 
 def run(quick: bool = False, progress: Progress | None = None) -> dict[str, Any]:

@@ -140,7 +140,8 @@ class DaemonProcess:
             self.process.wait()
 
 
-def measure(duration_s: float, *, progress: Progress | None = None) -> dict[str, Any]:
+def measure(duration_s: float, *, settle_s: float = SETTLE_S,
+            progress: Progress | None = None) -> dict[str, Any]:
     """The daemon's CPU share and memory in real time; see the module docstring."""
     from robotd.bench import simshare
 
@@ -151,7 +152,7 @@ def measure(duration_s: float, *, progress: Progress | None = None) -> dict[str,
         try:
             daemon.start()
             daemon.wait_up()
-            time.sleep(SETTLE_S)  # past the first frames, the first episode's noise bank
+            time.sleep(settle_s)  # past the first frames, the first episode's noise bank
             before = daemon.status()
             cpu0, wall0 = cpu_seconds(daemon.pid), time.monotonic()
             end = wall0 + duration_s

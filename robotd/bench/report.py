@@ -33,14 +33,12 @@ Target = dict[str, Any]
 
 
 def target(name: str, value: float | None, limit: float, unit: str, *, cmp: str = "<=",
-           ok: bool | None = None) -> Target:
-    """One verdict row; ``ok`` is computed from ``cmp`` unless given."""
-    if ok is None:
-        finite = value is not None and math.isfinite(value)
-        if cmp == "<=":
-            ok = finite and value is not None and value <= limit
-        else:
-            ok = finite and value is not None and value >= limit
+           figure_only: bool = False) -> Target:
+    """One verdict row (``ok`` from ``value cmp limit``; None for a figure without a limit)."""
+    ok: bool | None = None
+    if not figure_only:
+        ok = value is not None and math.isfinite(value) and (
+            value <= limit if cmp == "<=" else value >= limit)
     return {"name": name, "value": value, "limit": limit, "unit": unit, "cmp": cmp, "ok": ok}
 
 
@@ -91,7 +89,7 @@ def _learning_targets(result: dict[str, Any]) -> list[Target]:
 def _persist_targets(result: dict[str, Any]) -> list[Target]:
     # Issue 6 asks for the figure, not a limit: reported without a verdict.
     return [target(f"save {result['tables']['ltm_edges']} LTM edges / raw durable write",
-                   result["ratio_save_to_raw_durable"], math.inf, "x", ok=None)]
+                   result["ratio_save_to_raw_durable"], math.inf, "x", figure_only=True)]
 
 
 def _sim_targets(result: dict[str, Any]) -> list[Target]:

@@ -1,0 +1,106 @@
+"""/proc readers, section names, and the sections that run processes, run small."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from robotd.bench import growth, procfs, ready, realtime, sections
+from robotd.bench.procfs import BenchError
+
+pytestmark = pytest.mark.skipif(not os.path.exists("/proc/self/stat"), reason="needs /proc")
+
+
+def test_status_fields_are_parsed_and_missing_ones_read_zero() -> None:
+    text = ("Name:\tpython\nVmPeak:\t  9 kB\nVmHWM:\t   70840 kB\nVmRSS:\t   67152 kB\n"
+            "RssAnon:\t   30064 kB\nThreads:\t7\nVmSwap:\tbroken\n")
+    mem = procfs.parse_status(text)
+    assert (mem.hwm_kb, mem.rss_kb, mem.anon_kb, mem.threads) == (70840, 67152, 30064, 7)
+    assert procfs.parse_status("Name:\tx\n") == procfs.ProcMemory(0, 0, 0, 0)
+
+
+def test_own_process_is_measured() -> None:
+    before = procfs.cpu_seconds(os.getpid())
+    sum(i * i for i in range(300_000))  # some CPU time
+    assert procfs.cpu_seconds(os.getpid()) >= before
+    mem = procfs.memory(os.getpid())
+    assert mem.hwm_kb >= mem.rss_kb > 1000 and mem.threads >= 1
+
+
+def test_a_gone_process_is_a_clear_error() -> None:
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    with pytest.raises(BenchError, match=f"process {child.pid} is gone"):
+        procfs.cpu_seconds(child.pid)
+
+
+def test_the_bare_holder_only_imports_the_robots_libraries() -> None:
+    holder = procfs.spawn_bare_holder()
+    try:
+        mem = procfs.memory(holder.pid)
+    finally:
+        procfs.stop_bare_holder(holder)
+    assert holder.returncode == 0
+    assert mem.hwm_kb > 10_000  # numpy and cv2 at least
+
+
+def test_sections_resolve_names_aliases_and_commas() -> None:
+    chosen = sections.resolve(["memory", "tick,ready", "CPU"])
+    assert [s.name for s in chosen] == ["tick", "realtime", "ready"]  # the bench's order
+    with pytest.raises(BenchError, match="no bench section 'nosuch'"):
+        sections.resolve(["nosuch"])
+    with pytest.raises(BenchError, match="needs a section"):
+        sections.resolve([" , "])
+    everything = [s.name for s in sections.resolve(None)]
+    assert everything[0] == "tick" and "growth" in everything and "learning" in everything
+
+
+def test_a_missing_optional_section_says_what_is_missing() -> None:
+    missing = sections.Section("nope", "", "robotd.bench.no_such_module", 1, 1)
+    assert not missing.available()
+    with pytest.raises(BenchError, match=r"robotd\.bench\.no_such_module"):
+        missing.load()
+    file_missing = sections.Section("nope", "", "file:/nonexistent/bench.py", 1, 1)
+    with pytest.raises(BenchError, match=r"/nonexistent/bench\.py"):
+        file_missing.load()
+
+
+def test_growth_child_samples_memory_and_tables() -> None:
+    fractions: list[float] = []
+    result = growth.measure(400, 100, 200, progress=fractions.append)
+    assert [s["tick"] for s in result["samples"]] == [100, 200, 300, 400]
+    assert result["baseline_tick"] == 200
+    assert fractions[-1] == pytest.approx(1.0)
+    last = result["samples"][-1]
+    assert last["rss_kb"] > 10_000 and last["hwm_kb"] >= last["rss_kb"]
+    assert set(last["q_states"]) >= {"push", "turn", "plan"}
+    assert result["largest_ltm"] <= result["max_ltm_edges"]
+    assert [t["name"] for t in result["targets"]] == ["RSS growth 200..400 ticks",
+                                                      "largest LTM / max_ltm_edges"]
+    assert "LTM edges" in growth.format_table(result)
+    with pytest.raises(ValueError, match="every <= baseline < ticks"):
+        growth.measure(100, 50, 100)
+
+
+def test_realtime_measures_a_real_daemon_and_stops_it() -> None:
+    result = realtime.measure(1.0, settle_s=0.3)
+    assert result["exit_code"] == 0 and result["tables_saved"]
+    assert 5 <= result["ticks"] <= 16  # ~10 Hz for ~1 s
+    assert 0 < result["cpu_pct"] < 100
+    assert result["daemon"]["hwm_kb"] > result["bare_imports"]["hwm_kb"] > 0
+    assert result["simulator_cpu_ms_per_tick"] > 0
+    assert result["robot_cpu_pct"] == pytest.approx(result["cpu_pct"]
+                                                    - result["simulator_cpu_pct"])
+    assert "SIGTERM: exit 0" in realtime.format_table(result)
+
+
+def test_ready_times_the_daemon_and_the_bare_imports_side_by_side() -> None:
+    pytest.importorskip("systemd.daemon")
+    result = ready.measure(1)
+    assert result["repeats"] == 1
+    assert result["daemon_ms"] > 0 and result["bare_ms"] > 0
+    assert result["ratio"] == pytest.approx(result["daemon_ms"] / result["bare_ms"])
+    assert "READY=1" in ready.format_table(result)
