@@ -28,7 +28,7 @@ CALLS = 50
 
 def main() -> None:
     cv2.setNumThreads(1)
-    hsv = cv2.cvtColor(synthetic_frame(), cv2.COLOR_BGR2HSV)
+    hsv = np.asarray(cv2.cvtColor(synthetic_frame(), cv2.COLOR_BGR2HSV), dtype=np.uint8)
     ranges = [_colour_range(label, colour) for label, colour in Config().vision.objects.items()]
     masks = np.empty((len(ranges), *hsv.shape[:2]), np.uint8)
     wrap = np.empty(hsv.shape[:2], np.uint8)
