@@ -215,7 +215,7 @@ def measure(stacks: Sequence[Stack], repeats: int, only: Sequence[str] = ()) -> 
 def render(report: dict[str, object]) -> str:
     """The report as a table, one line per command, the stacks side by side."""
     stacks = list(report["stacks"])  # type: ignore[call-overload]
-    head = f"{'command':<16}" + "".join(f"{s + ' ms':>14}{'MB':>7} {'imports':<22}"
+    head = f"{'command':<16}" + "".join(f"{s + ' ms':>14}{'imp ms':>8}{'MB':>7} {'imports':<22}"
                                         for s in stacks)
     lines = [head, "-" * len(head)]
     for name, row in report["commands"].items():  # type: ignore[attr-defined]
@@ -224,11 +224,13 @@ def render(report: dict[str, object]) -> str:
             cell = row[stack]
             heavy = ",".join(h for h in HEAVY if cell[f"imports_{h}"]) or "-"
             codes = "" if cell["exit_codes"] == [0] else f" rc{cell['exit_codes']}"
-            cells.append(f"{cell['wall_ms']:>14.1f}{cell['rss_mb']:>7.1f} {heavy + codes:<22}")
+            cells.append(f"{cell['wall_ms']:>14.1f}{cell['imports_ms']:>8.1f}{cell['rss_mb']:>7.1f}"
+                         f" {heavy + codes:<22}")
         note = f"  ({row['note']})" if row["note"] else ""
         lines.append(f"{name:<16}" + "".join(cells) + note)
-    lines.append(f"medians over {report['repeats']} runs, interleaved; MB = peak RSS (MiB); "
-                 "imports = heavy modules loaded (cv2, numpy, zmq, msgpack); rc = exit codes")
+    lines.append(f"ms: process start to exit, median over {report['repeats']} runs, interleaved;"
+                 " imp ms: its imports (PYTHONPROFILEIMPORTTIME, one run); MB: peak RSS (MiB);")
+    lines.append("imports: the heavy modules it loaded (cv2, numpy, zmq, msgpack); rc: exit codes")
     return "\n".join(lines)
 
 
