@@ -432,6 +432,11 @@ class AsmConfig:
     # The sectors of the goal's bearing relative to the box's (phi = delta - gamma), the
     # sensory variable of walking onto the goal-box line; mirrored like the bearing states.
     phi_edges_deg: tuple[float, ...] = (4.0, 10.0, 20.0, 40.0, 80.0)
+    # move-to-the-position reads coarser sectors of the box's bearing and of phi (7 each):
+    # walking round the box needs the side and the rough angle, not the degree, and a table
+    # of 7 x 7 x 3 states is learned in a few trials where 11 x 11 x 3 was not (docs/asm.md).
+    move_to_bearing_edges_deg: tuple[float, ...] = (12.0, 45.0, 90.0)
+    move_to_phi_edges_deg: tuple[float, ...] = (10.0, 30.0, 70.0)
     align_tol_deg: float = 10.0
     face_tol_deg: float = 8.0
     position_distance_m: float = 1.0
@@ -449,20 +454,24 @@ class AsmConfig:
     docked_gain: float = 0.4  # PF docked in the charging SBM: on the dock, stay till charged
     satisfied_gain: float = 1.0  # a task's goal PF, subtracted: a satisfied task lets go
     dbm_epsilon: float = 0.001  # Eq. 2's constant (the paper's example value)
-    dbm_threshold: float = 0.5  # reliability above which an LTM element becomes a DBM
+    dbm_threshold: float = 0.3  # reliability above which an LTM element becomes a DBM
     repeat_limit: int = 3  # failure (iii): a DBM fired this often without the goal
-    explore_period_s: float = 10.0  # step 3: an explored PF/pattern pair runs this long
+    explore_period_s: float = 20.0  # step 3: an explored PF/pattern pair runs this long
     plan_epsilon: float = 0.1  # step 2: chance of a random pattern instead of the best
+    plan_alpha: float = 0.5  # the plan learner's step size (few, long firings to learn from)
+    plan_gamma: float = 0.8  # its discount per firing (a firing that loops must cost)
+    plan_repertoire: Literal["task", "all"] = "task"  # patterns an SBM's DBMs may fire
 
     def __post_init__(self) -> None:
         for name, actions in self.pattern_actions.items():
             _check(len(actions) >= 1 and len(set(actions)) == len(actions),
                    f"pattern_actions.{name}", list(actions),
                    "must name at least one primitive action, each once")
-        phi = self.phi_edges_deg
-        _check(1 <= len(phi) <= 20 and phi[0] > 0 and phi[-1] < 180
-               and _increasing(phi),
-               "phi_edges_deg", list(phi), "must be 1 to 20 increasing angles in (0, 180)")
+        for name in ("phi_edges_deg", "move_to_bearing_edges_deg", "move_to_phi_edges_deg"):
+            edges = getattr(self, name)
+            _check(1 <= len(edges) <= 20 and edges[0] > 0 and edges[-1] < 180
+                   and _increasing(edges),
+                   name, list(edges), "must be 1 to 20 increasing angles in (0, 180)")
         _check(0 < self.align_tol_deg <= 45, "align_tol_deg", self.align_tol_deg,
                "must be in (0, 45]")
         _check(0 < self.face_tol_deg <= 45, "face_tol_deg", self.face_tol_deg,
@@ -497,6 +506,8 @@ class AsmConfig:
                "must be in (0, 600]")
         _check(0 <= self.plan_epsilon <= 1, "plan_epsilon", self.plan_epsilon,
                "must be in [0, 1]")
+        _check(0 < self.plan_alpha <= 1, "plan_alpha", self.plan_alpha, "must be in (0, 1]")
+        _check(0 < self.plan_gamma < 1, "plan_gamma", self.plan_gamma, "must be in (0, 1)")
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ Learning happens in two places, both by SPQL by default: the learned action patt
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 from typing import Any
 
@@ -80,8 +81,10 @@ class AsmBrain:
                                         step_limit=asm.pattern_step_limit)
         self.plan: ReactivePlan = build_plan(self.plan_kind, asm)
         plan_kind = "spql" if self.learner_kind == "hand" else self.learner_kind
+        plan_params = dataclasses.replace(config.learn, alpha=asm.plan_alpha,
+                                          gamma=asm.plan_gamma, epsilon=asm.plan_epsilon)
         self.plan_learner = PlanLearner(
-            make_learner(config.learn, len(ALL_PATTERNS), seed=seed * 100 + 99,
+            make_learner(plan_params, len(ALL_PATTERNS), seed=seed * 100 + 99,
                          kind=plan_kind),
             ALL_PATTERNS, seed=seed * 100 + 98, dbm_threshold=asm.dbm_threshold,
             repeat_limit=asm.repeat_limit, epsilon=asm.plan_epsilon)
@@ -170,8 +173,8 @@ class AsmBrain:
 
         A DBM's firing runs until its pattern ends (its reward state, or it gives up), or until
         its stimulus has been gone for ``preempt_boundaries`` boundaries; an exploration runs
-        its fixed period (step 3), unless the situation changes or the pattern gives up.  A
-        task switch ends either at once.
+        its fixed period (step 3) at most: it ends sooner when the situation changes or the
+        pattern ends.  A task switch ends either at once.
         """
         entering = self.task is None or task is not self.task
         self.task = task
@@ -211,7 +214,7 @@ class AsmBrain:
         if self._no_progress is not None and self._no_progress[0] == situation:
             avoid.add(self._no_progress[1])
         avoid.update(n for n in self.plan_learner.patterns if self._done_already(n, percept))
-        pf, pattern = self.plan_learner.explore([situation], avoid=avoid)
+        pf, pattern = self.plan_learner.explore(task, [situation], avoid=avoid)
         self._fire(percept, pattern, pf, None, task)
 
     def _done_already(self, pattern: str, percept: Percept) -> bool:
@@ -224,11 +227,11 @@ class AsmBrain:
         status = self.layer.status
         if status is PatternStatus.GAVE_UP or self.layer.active != self.fired_pattern:
             return False
+        if status is not PatternStatus.RUNNING:
+            return False  # reached its reward state
         if self.fired_by is None:  # an exploration: its fixed period, in its situation
             return (percept.now_s - self._fired_at_s < self.config.asm.explore_period_s
                     and self.fired_pf in released)
-        if status is not PatternStatus.RUNNING:
-            return False  # reached its reward state
         if self.fired_by.pf in released:
             self._stale = 0
             return True
@@ -259,7 +262,7 @@ class AsmBrain:
         if done:
             for key in [k for k in self._repeats if k[0] == sbm.name]:
                 del self._repeats[key]
-        if self.mode == "learn" and current is not None:
+        if self.mode == "learn" and self.config.asm.learn_plan and current is not None:
             self.plan_learner.observe(sbm, self.fired_pf, self.fired_pattern, current, done)
         # A pattern that left its situation as it was is not the one to try there next.
         self._no_progress = (self.fired_pf, self.fired_pattern) if current == self.fired_pf \
@@ -360,6 +363,8 @@ class AsmBrain:
             "state_space": state_space(self.config.filter, labels).as_dict(),
             "pattern_states": PATTERN_STATES,
             "phi_edges_deg": list(self.config.asm.phi_edges_deg),
+            "move_to_edges_deg": [list(self.config.asm.move_to_bearing_edges_deg),
+                                  list(self.config.asm.move_to_phi_edges_deg)],
             "primitives": self.primitives.signature(),
             "repertoires": {n: [self.primitives.names[i] for i in r]
                             for n, r in self.repertoires.items()},

@@ -12,7 +12,7 @@ behind the box when phi is 0), and distance bands (0 touching, 1 near, 2 far); -
 =========================  =====================================
 pattern                    sensory state
 =========================  =====================================
-``move-to-the-position``   ``(gamma, phi, box band)``
+``move-to-the-position``   ``(gamma, phi, box band)``, 7 coarser sectors each
 ``turn``                   ``(gamma,)``
 ``push``                   ``(gamma, phi, goal band)``
 =========================  =====================================
@@ -61,19 +61,26 @@ def _index(value: int | None) -> int:
 class PbigStates:
     """The sensory states of the learned PBIG patterns (see the module doc)."""
 
-    def __init__(self, bearings: BearingStates, phi: BearingStates) -> None:
+    def __init__(self, bearings: BearingStates, phi: BearingStates,
+                 move_bearings: BearingStates | None = None,
+                 move_phi: BearingStates | None = None) -> None:
         self.bearings = bearings
         self.phi = phi
+        self.move_bearings = move_bearings or bearings
+        self.move_phi = move_phi or phi
 
-    def phi_index(self, p: Percept) -> int:
+    def phi_index(self, p: Percept, sectors: BearingStates | None = None) -> int:
         """The sector of the goal's bearing relative to the box's, -1 if either is unknown."""
         if not p.known("box", "goal"):
             return UNKNOWN_INDEX
-        return self.phi.index(angle_diff_deg(p.bearing_deg("goal"), p.bearing_deg("box")))
+        sectors = sectors or self.phi
+        return sectors.index(angle_diff_deg(p.bearing_deg("goal"), p.bearing_deg("box")))
 
     def move_to(self, p: Percept) -> tuple[int, int, int]:
-        """``(gamma, phi, box band)``."""
-        return (_index(p.bearing_state("box")), self.phi_index(p), _index(p.band("box")))
+        """``(gamma, phi, box band)`` in move-to-the-position's coarser sectors."""
+        gamma = (UNKNOWN_INDEX if not p.known("box")
+                 else self.move_bearings.index(p.bearing_deg("box")))
+        return (gamma, self.phi_index(p, self.move_phi), _index(p.band("box")))
 
     def turn(self, p: Percept) -> tuple[int]:
         """``(gamma,)``: turning on the spot changes nothing else."""
@@ -91,11 +98,16 @@ class SteeringRules:
     read only the discrete state, as a learned table would.
     """
 
-    def __init__(self, bearings: BearingStates, phi: BearingStates | None = None) -> None:
+    def __init__(self, bearings: BearingStates, phi: BearingStates | None = None,
+                 move_bearings: BearingStates | None = None,
+                 move_phi: BearingStates | None = None) -> None:
         self.bearings = bearings
         self.phi = phi or bearings
         self._middle = [_representative(bearings, i) for i in range(bearings.size)]
         self._phi_middle = [_representative(self.phi, i) for i in range(self.phi.size)]
+        mb, mp = move_bearings or bearings, move_phi or self.phi
+        self._move_middle = [_representative(mb, i) for i in range(mb.size)]
+        self._move_phi_middle = [_representative(mp, i) for i in range(mp.size)]
 
     def angle(self, index: int) -> float:
         """The representative bearing of a state, degrees."""
@@ -125,8 +137,8 @@ class SteeringRules:
         if UNKNOWN_INDEX in (gamma, phi):
             return "turnL"
         gain = 2.0 if band == 2 else 3.0
-        offset = max(-90.0, min(90.0, gain * self.phi_angle(phi)))
-        return self.steer(self.angle(gamma) - offset, turns=False)
+        offset = max(-90.0, min(90.0, gain * self._move_phi_middle[phi]))
+        return self.steer(self._move_middle[gamma] - offset)
 
     def turn(self, p: Percept, state: Hashable) -> str:
         """Turn on the spot toward the box."""
@@ -167,8 +179,10 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
     """
     geo = geo or PbigGeometry(config)
     phi = BearingStates(tuple(float(e) for e in config.phi_edges_deg))
-    states = PbigStates(bearings, phi)
-    rules = SteeringRules(bearings, phi)
+    move_bearings = BearingStates(tuple(float(e) for e in config.move_to_bearing_edges_deg))
+    move_phi = BearingStates(tuple(float(e) for e in config.move_to_phi_edges_deg))
+    states = PbigStates(bearings, phi, move_bearings, move_phi)
+    rules = SteeringRules(bearings, phi, move_bearings, move_phi)
     search_kw: dict[str, Any] = {"pan_min_deg": pan_min_deg, "pan_max_deg": pan_max_deg,
                                  "tilt_deg": tilt_deg,
                                  "pan_speed_deg_s": config.search_pan_speed_deg_s}
