@@ -134,8 +134,9 @@ def _median_report(runs: list[dict[str, Any]]) -> dict[str, Any]:
              "success_rate": statistics.fmean(r["learning_curve"][t]["outcome"] == "success"
                                               for r in runs)}
             for t in range(first["trials"])],
-        "per_seed": [{k: r[k] for k in ("seed", "success_rate", "total_steps",
-                                         "steps_per_pattern", "escapes")} for r in runs],
+        "per_seed": [{**{k: r[k] for k in ("seed", "success_rate", "trial_success_rate",
+                                            "total_steps", "steps_per_pattern", "escapes")},
+                      "evaluation": [e["outcome"] for e in r["evaluation"]]} for r in runs],
     }
     return report
 
