@@ -1,0 +1,57 @@
+"""Device faults reach telemetry: an ``event`` when one starts and ends, and ``health.faults``."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import msgpack
+import zmq
+
+from robotd.clock import SimClock
+from robotd.config import Config, with_overrides
+from robotd.daemon import Daemon
+
+
+def test_a_fault_and_its_recovery_are_events_and_show_in_health(tmp_path: Path) -> None:
+    config = with_overrides(Config(), persist={"state_dir": str(tmp_path / "state")},
+                            telemetry={"endpoint": "tcp://127.0.0.1:*",
+                                       "rates_hz": {**Config().telemetry.rates_hz,
+                                                    "health": 10.0}},
+                            control={"endpoint": "tcp://127.0.0.1:*"})
+    daemon = Daemon(config, clock=SimClock(), max_ticks=None)
+    ctx = zmq.Context()
+    sub = ctx.socket(zmq.SUB)
+    sub.setsockopt(zmq.LINGER, 0)
+    sub.setsockopt(zmq.SUBSCRIBE, b"")
+    try:
+        daemon.setup()
+        assert daemon.telemetry is not None and daemon.hal is not None
+        sub.connect(daemon.telemetry.endpoint)
+        time.sleep(0.3)
+        fault = {"drive": "serial: no reply for 0.5 s (reconnecting)",
+                 "power": "serial: no reply for 0.5 s (reconnecting)"}
+        daemon.hal.faults = lambda: dict(fault)  # type: ignore[method-assign]
+        for _ in range(5):
+            daemon.tick()
+            daemon.clock.sleep_until(daemon.clock.monotonic() + 0.1)  # type: ignore[attr-defined]
+        daemon.hal.faults = lambda: {}  # type: ignore[method-assign]
+        for _ in range(5):
+            daemon.tick()
+            daemon.clock.sleep_until(daemon.clock.monotonic() + 0.1)  # type: ignore[attr-defined]
+        messages = []
+        while sub.poll(200):
+            topic, payload = sub.recv_multipart()
+            messages.append((topic.decode(), msgpack.unpackb(payload, raw=False)))
+    finally:
+        daemon.close()
+        sub.close()
+        ctx.term()
+    events = [p for t, p in messages if t == "event"]
+    faults = [e for e in events if e["kind"] == "fault"]
+    assert {e["data"]["device"] for e in faults} == {"drive", "power"}
+    assert sum(e["kind"] == "recovered" for e in events) == 2
+    healths = [p["faults"] for t, p in messages if t == "health"]
+    # one entry per distinct fault: a link fault is every board device's fault
+    assert {"drive+power": fault["drive"]} in healths
+    assert healths[-1] == {}
