@@ -26,7 +26,7 @@
 # Needs root (debootstrap, chroot, mounts, cgroups) and ~1.5 GB of disk.  i386 binaries run on
 # an x86-64 kernel natively; `setarch i686` makes uname say so.  Everything mounted inside the
 # root is unmounted on exit, also after a failure or Ctrl-C.  Not part of `make test`: it
-# downloads a Debian system (about 150 MB the first time).
+# downloads a Debian system (about 280 MB the first time).
 set -euo pipefail
 
 src=$(cd "$(dirname "$0")/.." && pwd)
