@@ -376,7 +376,9 @@ class LearnConfig:
     epsilon: float = 0.1
     exploration: Literal["epsilon", "softmax"] = "epsilon"
     temperature: float = 0.1
-    q_init: float | None = None
+    # A little optimism (reward 1 at a reward state): an untried tuple is preferred to one
+    # tried in vain, which spreads the first trial's exploration (docs/asm.md).
+    q_init: float | None = 0.01
     spql_variant: str = "path"
     eta: float | None = None
     reward_threshold: float = 0.5
@@ -437,7 +439,7 @@ class AsmConfig:
     # of 7 x 7 x 3 states is learned in a few trials where 11 x 11 x 3 was not (docs/asm.md).
     move_to_bearing_edges_deg: tuple[float, ...] = (12.0, 45.0, 90.0)
     move_to_phi_edges_deg: tuple[float, ...] = (10.0, 30.0, 70.0)
-    align_tol_deg: float = 10.0
+    align_tol_deg: float = 15.0
     face_tol_deg: float = 8.0
     position_distance_m: float = 1.0
     pattern_step_limit: int = 60  # primitive actions before a pattern gives up (failure)
@@ -455,6 +457,7 @@ class AsmConfig:
     satisfied_gain: float = 1.0  # a task's goal PF, subtracted: a satisfied task lets go
     dbm_epsilon: float = 0.001  # Eq. 2's constant (the paper's example value)
     dbm_threshold: float = 0.3  # reliability above which an LTM element becomes a DBM
+    dbm_min_count: int = 2  # ... once it has been tried this often (one success is luck)
     repeat_limit: int = 3  # failure (iii): a DBM fired this often without the goal
     explore_period_s: float = 20.0  # step 3: an explored PF/pattern pair runs this long
     plan_epsilon: float = 0.1  # step 2: chance of a random pattern instead of the best
@@ -501,6 +504,8 @@ class AsmConfig:
         _check(0 < self.dbm_threshold < 1, "dbm_threshold", self.dbm_threshold,
                "must be in (0, 1) (a reliability)")
         _check(1 <= self.repeat_limit <= 100, "repeat_limit", self.repeat_limit,
+               "must be in [1, 100]")
+        _check(1 <= self.dbm_min_count <= 100, "dbm_min_count", self.dbm_min_count,
                "must be in [1, 100]")
         _check(0 < self.explore_period_s <= 600, "explore_period_s", self.explore_period_s,
                "must be in (0, 600]")

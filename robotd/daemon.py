@@ -514,7 +514,8 @@ def config_for_run(args: argparse.Namespace) -> Config:
     config = load_config(args.config)
     overrides: dict[str, dict[str, Any]] = {}
     if args.hal:
-        overrides.setdefault("hal", {})["url"] = args.hal
+        # Another robot: its own camera too, unless --camera names one.
+        overrides.setdefault("hal", {}).update(url=args.hal, camera_url="")
     if args.camera:
         overrides.setdefault("hal", {})["camera_url"] = args.camera
     if args.state_dir:

@@ -30,7 +30,7 @@ from robotd.errors import UsageError
 from robotd.experiments.episodes import EpisodeResult, SimRunner
 from robotd.experiments.progress import Progress
 
-TRIAL_TIMEOUT_S = 180.0  # a learning trial's time limit (simulated)
+TRIAL_TIMEOUT_S = 300.0  # a learning trial's time limit (simulated)
 EVAL_TIMEOUT_S = 120.0
 EVAL_REPEATS = 2  # evaluation episodes per start
 
