@@ -87,7 +87,8 @@ class AsmBrain:
             make_learner(plan_params, len(ALL_PATTERNS), seed=seed * 100 + 99,
                          kind=plan_kind),
             ALL_PATTERNS, seed=seed * 100 + 98, dbm_threshold=asm.dbm_threshold,
-            repeat_limit=asm.repeat_limit, epsilon=asm.plan_epsilon)
+            repeat_limit=asm.repeat_limit, epsilon=asm.plan_epsilon,
+            min_count=asm.dbm_min_count)
         self.drives = Drives(asm)
         self.task: SBM | None = None
         self.fired_by: DBM | None = None  # None: fired by exploration (or nothing)

@@ -113,8 +113,9 @@ class SBM:
 
     ``situations`` are the task's perception filters, designed mutually exclusive: the one
     released names the task's situation (the plan learner's state) and releases its DBMs.
-    ``goal`` is the filter of the task's consummation.  ``drive_gains`` and ``pf_gains`` are
-    the IS and PF terms of Eq. 1, ``inhibition`` maps another SBM's name to ``I_il``.
+    ``goal`` is the filter that ends the task's learned sequence (its consummatory stimulus;
+    the plan learner's reward state).  ``drive_gains`` and ``pf_gains`` are the IS and PF
+    terms of Eq. 1, ``inhibition`` maps another SBM's name to ``I_il``.
     """
 
     name: str
@@ -123,8 +124,9 @@ class SBM:
     situations: tuple[str, ...]
     goal: str
     inhibition: dict[str, float] = field(default_factory=dict)
-    feedback_weight: float = 0.1  # w_i
+    feedback_weight: float = 0.05  # w_i
     dbms: list[DBM] = field(default_factory=list)
+    repertoire: tuple[str, ...] = ()  # the patterns its DBMs may fire (empty: any)
     value: float = 0.0  # Eq. 1, as last evaluated
 
     def all_dbms(self) -> Iterator[tuple[int, DBM, DBM | None]]:

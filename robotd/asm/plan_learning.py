@@ -53,7 +53,7 @@ class PlanLearner:
 
     def __init__(self, learner: TabularLearner, patterns: Sequence[str], *, seed: int,
                  dbm_threshold: float = 0.5, repeat_limit: int = 3,
-                 epsilon: float = 0.1) -> None:
+                 epsilon: float = 0.1, min_count: int = 1) -> None:
         if learner.n_actions != len(patterns):
             raise ValueError("the plan learner needs one action per action pattern")
         self.learner = learner
@@ -62,6 +62,7 @@ class PlanLearner:
         self.dbm_threshold = dbm_threshold
         self.repeat_limit = repeat_limit
         self.epsilon = epsilon
+        self.min_count = min_count
         self._rng = random.Random(seed)
         self.failures: Counter[str] = Counter({name: 0 for name in FAILURES})
         self.explorations = 0
@@ -81,19 +82,26 @@ class PlanLearner:
             return "repeated"
         return None
 
-    def explore(self, released_situations: Sequence[str], *, avoid: Collection[str] = ()
-                ) -> tuple[str, str]:
+    def _allowed(self, sbm: SBM) -> list[int]:
+        """The action indices of the patterns ``sbm``'s DBMs may fire."""
+        if not sbm.repertoire:
+            return list(range(len(self.patterns)))
+        return [self._index[n] for n in sbm.repertoire if n in self._index]
+
+    def explore(self, sbm: SBM, released_situations: Sequence[str], *,
+                avoid: Collection[str] = ()) -> tuple[str, str]:
         """Steps 1 and 2: a released filter at random, a pattern for it by reliability.
 
-        ``avoid``: patterns known not to help here now (the failing DBM's of case (iii), the
-        one explored last that left the situation as it was).
+        The patterns are ``sbm``'s repertoire but ``avoid``: those known not to help here now
+        (the failing DBM's of case (iii), one already in its reward state, the one explored
+        last that left the situation as it was), unless that leaves none.
         """
         if not released_situations:
             raise ValueError("exploring needs a released perception filter")
         pf = released_situations[self._rng.randrange(len(released_situations))]
         values = self.learner.q_values(pf)
-        candidates = [i for i, name in enumerate(self.patterns) if name not in avoid] or \
-            list(range(len(self.patterns)))
+        allowed = self._allowed(sbm) or list(range(len(self.patterns)))
+        candidates = [i for i in allowed if self.patterns[i] not in avoid] or allowed
         if self._rng.random() < self.epsilon:
             action = candidates[self._rng.randrange(len(candidates))]
         else:
@@ -129,10 +137,13 @@ class PlanLearner:
     def consolidate(self, sbm: SBM) -> bool:
         """Make the reliable LTM elements of ``sbm``'s filters DBMs; True if the tree changed."""
         changed = False
+        allowed = self._allowed(sbm)
+        if not allowed:
+            return False
         for pf in sbm.situations:
             values = self.learner.q_values(pf)
             visits = self.learner.visits(pf)
-            best = max(range(len(values)), key=lambda i: (values[i], -i))
+            best = max(allowed, key=lambda i: (values[i], -i))
             for _, node, _ in list(sbm.all_dbms()):
                 if node.pf != pf:
                     continue
@@ -145,7 +156,8 @@ class PlanLearner:
                         and values[best] > node.reliability + REPLACE_MARGIN):
                     remove(sbm, node)  # a better pattern for this filter replaces it
                     changed = True
-            if values[best] > self.dbm_threshold and sbm.find(pf, self.patterns[best]) is None:
+            if (values[best] > self.dbm_threshold and visits[best] >= self.min_count
+                    and sbm.find(pf, self.patterns[best]) is None):
                 sbm.dbms.append(DBM(pf, self.patterns[best], values[best], visits[best]))
                 changed = True
         if changed:

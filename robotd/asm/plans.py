@@ -38,6 +38,11 @@ CHARGE_FILTERS = ("charger_lost", "charger_seen", "charger_near")
 PUSH_GOAL = "box_in_goal"
 CHARGE_GOAL = "docked"  # the end of the learned sequence; the motivation lets go at CHARGED
 CHARGED = "charged"
+#: the action patterns of each task (robotd.asm.pbig's names, spelled here so that this
+#: module stays free of numpy): with ``[asm] plan_repertoire = "task"`` a task's DBMs link
+#: its filters only to its own patterns
+PUSH_REPERTOIRE = ("search", "move-to-the-position", "turn", "push")
+CHARGE_REPERTOIRE = ("search-charger", "approach-charger", "dock")
 
 
 def chain(*links: tuple[str, str], reliability: float = 1.0) -> list[DBM]:
@@ -69,6 +74,8 @@ def build_sbms(config: AsmConfig) -> tuple[SBM, SBM]:
     charge = SBM(CHARGE_SBM, {"battery": 1.0},
                  {CHARGE_GOAL: config.docked_gain, CHARGED: -satisfied}, CHARGE_FILTERS,
                  CHARGE_GOAL, {PUSH_SBM: gain}, weight)
+    if config.plan_repertoire == "task":
+        push.repertoire, charge.repertoire = PUSH_REPERTOIRE, CHARGE_REPERTOIRE
     return push, charge
 
 
