@@ -443,6 +443,9 @@ class AsmConfig:
     face_tol_deg: float = 8.0
     position_distance_m: float = 1.0
     pattern_step_limit: int = 60  # primitive actions before a pattern gives up (failure)
+    # The bump reflex: pressed against something that does not give way (not the box), the
+    # robot turns away on the spot for this many steps, whatever the pattern (0: no reflex).
+    bump_reflex_steps: int = 3
     gaze_dwell_s: float = 0.6  # how long the head looks at one object before the other
     search_pan_speed_deg_s: float = 120.0
     charged_fraction: float = 0.95  # the charging task is satisfied at this charge
@@ -481,6 +484,8 @@ class AsmConfig:
                "must be in (0, 45]")
         _check(0 < self.position_distance_m <= 3, "position_distance_m",
                self.position_distance_m, "must be in (0, 3]")
+        _check(0 <= self.bump_reflex_steps <= 20, "bump_reflex_steps", self.bump_reflex_steps,
+               "must be in [0, 20]")
         _check(1 <= self.pattern_step_limit <= 10000, "pattern_step_limit",
                self.pattern_step_limit, "must be in [1, 10000]")
         _check(0 < self.gaze_dwell_s <= 10, "gaze_dwell_s", self.gaze_dwell_s,

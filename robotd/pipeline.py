@@ -67,6 +67,7 @@ class Pipeline:
         odo = hal.drive.odometry()
         pan_deg, tilt_deg = hal.pantilt.angles()
         power = hal.power.status()
+        bumpers = hal.drive.bumpers()
         stats.lap("camera")
 
         detections: list[Detection] | None = None
@@ -83,7 +84,7 @@ class Pipeline:
         stats.lap("filters")
 
         outcome = hal.arena.outcome() if hal.arena is not None else None
-        extra: dict[str, Any] = {}
+        extra: dict[str, Any] = {"bumpers": bumpers}
         if hal.arena is not None:
             extra["box_in_goal"] = outcome is Outcome.SUCCESS
         obs = Observation(

@@ -202,6 +202,13 @@ class SimDrive(Drive):
         left, right = self._session.encoders_mm()
         return Odometry(left - self._zero_mm[0], right - self._zero_mm[1], now)
 
+    def _bumpers(self) -> tuple[bool, bool]:
+        # The switches close when the robot presses on something that does not give way (a
+        # wall, a jammed box); pushing a free box is not a bump.
+        self._session.sync()
+        world = self._session.world
+        return world.bumper_sides if world.bumper else (False, False)
+
 
 class SimPower(Power):
     """The battery monitor."""

@@ -78,7 +78,8 @@ class AsmBrain:
                               tilt_deg=config.camera.tilt_deg, dwell_s=asm.gaze_dwell_s)
         self.layer = ActionPatternLayer(self.primitives, self.patterns, gaze,
                                         learning=mode == "learn",
-                                        step_limit=asm.pattern_step_limit)
+                                        step_limit=asm.pattern_step_limit,
+                                        reflex_steps=asm.bump_reflex_steps)
         self.plan: ReactivePlan = build_plan(self.plan_kind, asm)
         plan_kind = "spql" if self.learner_kind == "hand" else self.learner_kind
         plan_params = dataclasses.replace(config.learn, alpha=asm.plan_alpha,
@@ -277,8 +278,7 @@ class AsmBrain:
         keep = outcome is not Outcome.ESCAPE
         percept = self._last_percept
         if percept is not None and outcome is Outcome.SUCCESS:
-            percept = Percept(percept.now_s, percept.objects, percept.battery, percept.charging,
-                              percept.pan_deg, box_in_goal=True)
+            percept = dataclasses.replace(percept, box_in_goal=True)
         if percept is not None and keep:
             released = frozenset(n for n, f in self.filters.items()
                                  if f.value(percept) >= f.threshold)

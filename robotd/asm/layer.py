@@ -49,11 +49,17 @@ GAZE_OBJECTS = {
 DEFAULT_GAZE = ("box", "goal")
 
 
+def _box_in_front(percept: Percept) -> bool:
+    """Whether the box is what the bumper presses on (touching, within 45 deg ahead)."""
+    return percept.band("box") == 0 and abs(percept.bearing_deg("box")) <= 45.0
+
+
 class ActionPatternLayer:
     """Performs the fired action pattern; counts its primitive steps."""
 
     def __init__(self, primitives: PrimitiveSet, patterns: Mapping[str, ActionPattern],
-                 gaze: GazeController, *, learning: bool, step_limit: int) -> None:
+                 gaze: GazeController, *, learning: bool, step_limit: int,
+                 reflex_steps: int = 0) -> None:
         self.primitives = primitives
         self.patterns = dict(patterns)
         self.gaze = gaze
@@ -74,6 +80,11 @@ class ActionPatternLayer:
         #: discarded (the simulator's episodes); off on the real robot, where nothing ends
         self.episodic = True
         self._journaled: ActionPattern | None = None
+        #: the bump reflex (see :meth:`_reflex`): steps it lasts, steps left, its turn
+        self.reflex_steps = reflex_steps
+        self._reflex_left = 0
+        self._reflex_turn = "turnL"
+        self.reflexes = 0
 
     def _open_journal(self, pattern: ActionPattern) -> None:
         if self.learning and self.episodic and pattern.learned:
@@ -107,6 +118,7 @@ class ActionPatternLayer:
         self._until_s = float("-inf")
         self._pending = None
         self._steps_this_firing = 0
+        self._reflex_left = 0
         self.gaze.reset()
         for pattern in self.patterns.values():
             pattern.reset()
@@ -177,6 +189,8 @@ class ActionPatternLayer:
             self._until_s = float("-inf")
             return
         self._close_pending(percept, reached=False)
+        if self._reflex(percept):
+            return
         if self._steps_this_firing >= self.step_limit:
             self._close_journal(True)  # no escape: what it saw and did stays learned
             self.status = PatternStatus.GAVE_UP
@@ -196,6 +210,32 @@ class ActionPatternLayer:
         self._until_s = percept.now_s + self._current.duration_s
         self._steps_this_firing += 1
         self.steps[pattern.name] += 1
+
+    def _reflex(self, percept: Percept) -> bool:
+        """The bump reflex: turn away on the spot from whatever blocks the robot.
+
+        Pressed against a wall (the bumper closed, and not by the box in front), every
+        forward primitive only pushes harder, and a pattern still learning would spend its
+        trial in the corner; so, like an animal's withdrawal reflex, the layer turns the robot
+        away for ``reflex_steps`` steps before the pattern chooses again.  The reflex's steps
+        count as the pattern's steps but teach it nothing.
+        """
+        if self.reflex_steps <= 0:
+            return False
+        if self._reflex_left == 0:
+            if not percept.bumped or _box_in_front(percept):
+                return False
+            left, right = percept.bumpers
+            self._reflex_turn = "turnR" if left and not right else "turnL"
+            self._reflex_left = self.reflex_steps
+            self.reflexes += 1
+        self._reflex_left -= 1
+        self._current = self.primitives[self.primitives.index(self._reflex_turn)]
+        self._until_s = percept.now_s + self._current.duration_s
+        self._steps_this_firing += 1
+        if self.active is not None:
+            self.steps[self.active] += 1
+        return True
 
     def _command(self, percept: Percept) -> MotorCommand:
         primitive = self._current

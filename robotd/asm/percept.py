@@ -24,6 +24,7 @@ class Percept:
     charging: bool
     pan_deg: float = 0.0
     box_in_goal: bool | None = None  # the arena's verdict on the simulator, None elsewhere
+    bumpers: tuple[bool, bool] = (False, False)  # the front bumper's (left, right) switches
 
     @classmethod
     def from_observation(cls, obs: Observation) -> Percept:
@@ -31,8 +32,14 @@ class Percept:
         objects = {label: state for label, state in obs.states.items()
                    if isinstance(state, ObjectState)}
         verdict = obs.extra.get("box_in_goal")
+        left, right = obs.extra.get("bumpers", (False, False))
         return cls(obs.now_s, objects, obs.battery, obs.charging, obs.pan_deg,
-                   None if verdict is None else bool(verdict))
+                   None if verdict is None else bool(verdict), (bool(left), bool(right)))
+
+    @property
+    def bumped(self) -> bool:
+        """Whether the front bumper is pressed."""
+        return self.bumpers[0] or self.bumpers[1]
 
     def get(self, label: str) -> ObjectState | None:
         """The state of one object, or None if the sensors have no such object."""

@@ -246,6 +246,15 @@ class Drive(Device):
         self._require_open()
         return self._odometry()
 
+    def bumpers(self) -> tuple[bool, bool]:
+        """The front bumper's (left, right) switches; (False, False) on a drive without one."""
+        self._require_open()
+        return self._bumpers()
+
+    def _bumpers(self) -> tuple[bool, bool]:
+        """Backend primitive of :meth:`bumpers` (optional)."""
+        return False, False
+
     @abc.abstractmethod
     def _set_wheel_speeds(self, left_mm_s: float, right_mm_s: float) -> None:
         """Backend primitive; speeds are finite and within the limit."""

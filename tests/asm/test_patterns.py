@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import msgpack
 import pytest
 
@@ -191,3 +193,20 @@ def test_build_patterns_hand_or_learned() -> None:
                              tilt_deg=-20, learners=learners)
     assert {n for n, p in learned.items() if p.learned} == set(learners)
     assert {"search", "search-charger", "approach-charger", "dock"} <= set(learned)
+
+
+def test_the_bump_reflex_turns_away_from_a_wall_but_not_from_the_box() -> None:
+    pattern = HandPattern("p", lambda p: 0, lambda p: False, lambda p, s: "moveF")
+    layer = make_layer({"p": pattern}, step_limit=100)
+    layer.reflex_steps = 2
+    layer.fire("p", percept(0.0))
+    assert layer.tick(percept(0.0)).command.action == "moveF"
+    wall = dataclasses.replace(percept(0.5, box=(120.0, 1.0)), bumpers=(True, False))
+    actions = [layer.tick(dataclasses.replace(wall, now_s=0.5 + 0.5 * i)).command.action
+               for i in range(2)]
+    free = percept(1.5, box=(120.0, 1.0))
+    actions.append(layer.tick(free).command.action)
+    assert actions == ["turnR", "turnR", "moveF"]  # left switch: turn right, 2 steps
+    assert layer.steps["p"] == 4 and layer.reflexes == 1
+    box = dataclasses.replace(percept(2.0, box=(5.0, 0.2)), bumpers=(True, True))
+    assert layer.tick(box).command.action == "moveF"  # pushing the box is no bump
