@@ -32,7 +32,13 @@ def run_sections(names: list[str] | None, *, quick: bool,
                  argv: list[str] | None = None) -> tuple[dict[str, Any], bool]:
     """Run the sections asked for; (the report document, whether it was interrupted)."""
     from robotd._version import __version__
-    from robotd.bench.procfs import library_versions, load_average, machine, require_linux
+    from robotd.bench.procfs import (
+        bytecode_note,
+        library_versions,
+        load_average,
+        machine,
+        require_linux,
+    )
     from robotd.bench.progress import BenchProgress
     from robotd.bench.report import SCHEMA, all_targets, overall_ok
     from robotd.bench.sections import resolve
@@ -71,6 +77,7 @@ def run_sections(names: list[str] | None, *, quick: bool,
         progress.close()
     document["wall_s"] = time.perf_counter() - started
     document["machine"]["load_average_end"] = load_average()
+    document["bytecode"] = bytecode_note()
     try:
         document["libraries"] = library_versions()
     except ImportError as exc:

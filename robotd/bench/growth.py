@@ -30,7 +30,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from robotd.bench.procfs import BenchError, clean_env, parse_status
+from robotd.bench.procfs import BenchError, clean_env, parse_status, warm_bytecode
 
 TARGET_GROWTH_KB = 1024
 FULL = {"ticks": 100_000, "every": 10_000, "baseline": 20_000}
@@ -88,6 +88,7 @@ def measure(ticks: int, every: int, baseline: int, *,
     """Run the child and collect its samples; see the module docstring."""
     if not 0 < every <= baseline < ticks:
         raise ValueError(f"need 0 < every <= baseline < ticks, got {every}, {baseline}, {ticks}")
+    warm_bytecode()  # no measured start compiles robotd from source
     with tempfile.TemporaryDirectory(prefix="robotd-bench-growth-") as folder:
         argv = [sys.executable, "-m", "robotd.bench.growth", "--child", "--ticks", str(ticks),
                 "--every", str(every), "--state-dir", str(Path(folder) / "state")]

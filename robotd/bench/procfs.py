@@ -11,10 +11,13 @@ Only the standard library is imported here.
 
 from __future__ import annotations
 
+import atexit
 import os
 import platform
+import shutil
 import subprocess
 import sys
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -85,11 +88,64 @@ def require_linux() -> None:
         raise BenchError("robotd bench needs Linux's /proc (to read CPU time and peak RSS)")
 
 
+#: the modules a daemon on the simulator imports (for compiling them ahead of measuring)
+DAEMON_MODULES = ("robotd.cli", "robotd.daemon", "robotd.logs", "robotd.asm.brain",
+                  "robotd.control", "robotd.persist", "robotd.pipeline", "robotd.telemetry",
+                  "robotd.vision.extract", "robotd.vision.sensors", "sim_hal.backend",
+                  "sim_hal.render", "robotd.bench.growth")
+_pycache: list[str] = []  # the bench's own bytecode folder, once made
+_warmed: list[bool] = []
+
+
+def _pycache_prefix() -> str:
+    if not _pycache:
+        folder = tempfile.mkdtemp(prefix="robotd-bench-pyc-")
+        atexit.register(shutil.rmtree, folder, True)
+        _pycache.append(folder)
+    return _pycache[0]
+
+
 def clean_env() -> dict[str, str]:
-    """This environment without what systemd or profiling would set for a child."""
+    """This environment without what systemd or profiling would set for a child.
+
+    An installed robot has its bytecode compiled (Debian and pip compile it at install).
+    Where ``PYTHONDONTWRITEBYTECODE`` is set, as in some development set-ups, every child would
+    compile robotd from source at each start instead; so the children write and read their
+    bytecode in a temporary folder of the bench's (``PYTHONPYCACHEPREFIX``), warmed once by
+    :func:`warm_bytecode`, and the source tree stays untouched.
+    """
     env = {key: value for key, value in os.environ.items() if key not in _SCRUBBED}
+    if env.pop("PYTHONDONTWRITEBYTECODE", None) and "PYTHONPYCACHEPREFIX" not in env:
+        env["PYTHONPYCACHEPREFIX"] = _pycache_prefix()
     env["PYTHONUNBUFFERED"] = "1"
     return env
+
+
+def bytecode_note() -> str:
+    """How the children get their bytecode (for the report)."""
+    if _pycache:
+        return (f"compiled once into {_pycache[0]} (PYTHONDONTWRITEBYTECODE is set here; an "
+                "installed robot has its bytecode)")
+    return "as this environment has it (__pycache__ folders)"
+
+
+def warm_bytecode() -> None:
+    """Import what a daemon imports once in a child, so no measured start compiles anything."""
+    if _warmed:
+        return
+    code = bare_imports_code("import systemd.daemon\n" if _has_systemd() else "")
+    code += "".join(f"import {name}\n" for name in DAEMON_MODULES)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            env=clean_env(), timeout=300, check=False)
+    if result.returncode != 0:
+        raise BenchError(f"importing the daemon's modules failed: {result.stderr[-300:]}")
+    _warmed.append(True)
+
+
+def _has_systemd() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("systemd") is not None
 
 
 def robotd_argv() -> list[str]:

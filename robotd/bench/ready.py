@@ -30,7 +30,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from robotd.bench.procfs import BenchError, bare_imports_code, clean_env, require_linux
+from robotd.bench.procfs import (
+    BenchError,
+    bare_imports_code,
+    clean_env,
+    require_linux,
+    warm_bytecode,
+)
 from robotd.bench.realtime import DaemonProcess
 
 TARGET_RATIO = 1.5
@@ -78,6 +84,7 @@ def measure(repeats: int, *, progress: Progress | None = None) -> dict[str, Any]
     if importlib.util.find_spec("systemd") is None:
         raise BenchError("start to READY=1 needs systemd-python in this interpreter "
                          "(pip install 'robotd[systemd]', or Debian's python3-systemd)")
+    warm_bytecode()  # no measured start compiles robotd from source
     times: dict[str, list[float]] = {"daemon": [], "bare": []}
     stops: list[float] = []
     with tempfile.TemporaryDirectory(prefix="robotd-bench-ready-") as folder:

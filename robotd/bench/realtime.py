@@ -42,6 +42,7 @@ from robotd.bench.procfs import (
     require_linux,
     spawn_bare_holder,
     stop_bare_holder,
+    warm_bytecode,
 )
 
 TARGET_CPU_PCT = 3.0
@@ -145,6 +146,7 @@ def measure(duration_s: float, *, settle_s: float = SETTLE_S,
     """The daemon's CPU share and memory in real time; see the module docstring."""
     from robotd.bench import simshare
 
+    warm_bytecode()  # no measured start compiles robotd from source
     require_linux()
     with tempfile.TemporaryDirectory(prefix="robotd-bench-realtime-") as folder:
         daemon = DaemonProcess(Path(folder))

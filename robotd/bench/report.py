@@ -92,6 +92,14 @@ def _persist_targets(result: dict[str, Any]) -> list[Target]:
                    result["ratio_save_to_raw_durable"], math.inf, "x", figure_only=True)]
 
 
+def _asm_targets(result: dict[str, Any]) -> list[Target]:
+    us = result["us_per_tick"]
+    return [target("ASM tick (learned plan, run mode)", us["tick learned"] / 1000.0,
+                   result["target_ms"], "ms"),
+            target("ASM tick (learning)", us["tick learning"] / 1000.0, math.inf, "ms",
+                   figure_only=True)]
+
+
 def _sim_targets(result: dict[str, Any]) -> list[Target]:
     return [target(f"simulator {name}", row["ticks_per_s"], row["target_ticks_per_s"],
                    "ticks/s", cmp=">=")
@@ -99,7 +107,7 @@ def _sim_targets(result: dict[str, Any]) -> list[Target]:
 
 
 _ADAPTERS: dict[str, Callable[[dict[str, Any]], list[Target]]] = {
-    "vision": _vision_targets, "telemetry": _telemetry_targets,
+    "vision": _vision_targets, "asm": _asm_targets, "telemetry": _telemetry_targets,
     "learning": _learning_targets, "persist": _persist_targets, "sim": _sim_targets,
 }
 
@@ -174,6 +182,7 @@ def format_machine(document: dict[str, Any]) -> str:
         f"load average (1/5/15 min) at start {m['load_average']}, at end "
         f"{m.get('load_average_end', [])}",
         f"libraries: {lib_text}",
+        f"bytecode of the measured processes: {document.get('bytecode', '?')}",
     ])
 
 
