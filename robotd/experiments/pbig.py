@@ -99,6 +99,8 @@ def _summarise(learner: str, seed: int, trials: list[EpisodeResult],
               "total_steps": sum(r.steps.get(n, 0) for n in LEARNED_PBIG),
               "duration_s": round(r.duration_s, 1)} for i, r in enumerate(trials)]
     successes = sum(r.outcome == "success" for r in evals)
+    last = trials[-max(1, min(len(trials), 2)):]  # the last trial from each start
+    last_steps = {n: statistics.fmean(r.steps.get(n, 0) for r in last) for n in names}
     return {
         "learner": learner,
         "seed": seed,
@@ -109,6 +111,10 @@ def _summarise(learner: str, seed: int, trials: list[EpisodeResult],
         "escapes": sum(r.outcome == "escape" for r in trials),
         "steps_per_pattern": {n: round(v, 2) for n, v in per_pattern.items()},
         "total_steps": round(sum(per_pattern[n] for n in LEARNED_PBIG), 2),
+        "last_trials": {"steps_per_pattern": {n: round(v, 2) for n, v in last_steps.items()},
+                        "total_steps": round(sum(last_steps[n] for n in LEARNED_PBIG), 2),
+                        "success_rate": statistics.fmean(r.outcome == "success"
+                                                         for r in last)},
         "learning_curve": curve,
         "evaluation": [r.as_dict() for r in evals],
     }
@@ -127,6 +133,11 @@ def _median_report(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "steps_per_pattern": {n: statistics.median(r["steps_per_pattern"][n] for r in runs)
                               for n in names},
         "total_steps": statistics.median(r["total_steps"] for r in runs),
+        "last_trials": {
+            "steps_per_pattern": {n: statistics.median(r["last_trials"]["steps_per_pattern"][n]
+                                                       for r in runs) for n in names},
+            "total_steps": statistics.median(r["last_trials"]["total_steps"] for r in runs),
+            "success_rate": statistics.median(r["last_trials"]["success_rate"] for r in runs)},
         "learning_curve": [
             {"trial": t + 1,
              "total_steps": statistics.median(r["learning_curve"][t]["total_steps"]
