@@ -11,8 +11,10 @@ spawn, the arrival of ``READY=1`` from
 
 The two alternate (which goes first alternates too), after one discarded warm-up each (cold
 page cache); the figures are medians over the repeats, and the ratio is both the ratio of the
-medians and the median of the per-repeat ratios.  Needs systemd-python (the ``systemd``
-extra) in the daemon's interpreter: without it the daemon never says READY=1.
+medians and the median of the per-repeat ratios.  The simulator's part of the daemon's start
+(importing ``sim_hal``, opening the simulated HAL: :func:`robotd.bench.simshare.start_ms`) is
+none of the robot's, so the robot's share is also given without it.  Needs systemd-python
+(the ``systemd`` extra) in the daemon's interpreter: without it the daemon never says READY=1.
 """
 
 from __future__ import annotations
@@ -135,13 +137,16 @@ def measure(repeats: int, *, progress: Progress | None = None) -> dict[str, Any]
             sock.close()
             if os.path.exists(path):
                 os.unlink(path)
-    return _result(times, stops)
+    from robotd.bench.simshare import start_ms
+
+    return _result(times, stops, start_ms() / 1e3)
 
 
-def _result(times: dict[str, list[float]], stops: list[float]) -> dict[str, Any]:
+def _result(times: dict[str, list[float]], stops: list[float], sim_s: float) -> dict[str, Any]:
     daemon_s, bare_s = statistics.median(times["daemon"]), statistics.median(times["bare"])
     per_repeat = [d / b for d, b in zip(times["daemon"], times["bare"], strict=True)]
     ratio = daemon_s / bare_s
+    robot_ratio = (daemon_s - sim_s) / bare_s
     return {
         "repeats": len(times["daemon"]),
         "daemon_ms": daemon_s * 1e3,
@@ -150,10 +155,15 @@ def _result(times: dict[str, list[float]], stops: list[float]) -> dict[str, Any]
         "bare_runs_ms": [t * 1e3 for t in times["bare"]],
         "ratio": ratio,
         "ratio_per_repeat_median": statistics.median(per_repeat),
+        "simulator_ms": sim_s * 1e3,
+        "robot_ratio": robot_ratio,
         "sigterm_exit_ms": statistics.median(stops) * 1e3 if stops else math.nan,
-        "targets": [{"name": "start to READY=1 / bare imports", "value": ratio,
+        "targets": [{"name": "start to READY=1 / bare imports (with simulator)", "value": ratio,
                      "limit": TARGET_RATIO, "unit": "x",
-                     "ok": bool(math.isfinite(ratio) and ratio <= TARGET_RATIO)}],
+                     "ok": bool(math.isfinite(ratio) and ratio <= TARGET_RATIO)},
+                    {"name": "start to READY=1 / bare imports (robot's share)",
+                     "value": robot_ratio, "limit": TARGET_RATIO, "unit": "x",
+                     "ok": bool(math.isfinite(robot_ratio) and robot_ratio <= TARGET_RATIO)}],
     }
 
 
@@ -170,7 +180,9 @@ def format_table(result: dict[str, Any]) -> str:
         f"{result['sigterm_exit_ms']:.0f} ms)",
         f"  bare imports, then READY=1    {result['bare_ms']:8.1f} ms",
         f"  ratio {result['ratio']:.2f}x (per-repeat median "
-        f"{result['ratio_per_repeat_median']:.2f}x)",
+        f"{result['ratio_per_repeat_median']:.2f}x); the simulator's imports and open take "
+        f"{result['simulator_ms']:.1f} ms of it (measured apart) -> the robot's share "
+        f"{result['robot_ratio']:.2f}x",
     ])
 
 

@@ -16,7 +16,8 @@ is stopped with SIGTERM (it must exit 0, tables saved).
 
 The daemon's process holds the simulated world.  Its share, measured apart
 (:mod:`robotd.bench.simshare`), is subtracted to give the robot's own figures: CPU minus the
-simulator's per-tick CPU at the measured tick rate; resident set minus the simulator's steady
+simulator's per-tick CPU (a HAL loop in this process paced 0.1 s apart like the daemon, so
+its caches are as cold) at the measured tick rate; resident set minus the simulator's steady
 share.  The peak (VmHWM) of a simulated daemon is set by the renderer's noise bank, redrawn
 each episode; the robot's own peak is estimated as its steady resident set.
 """
@@ -141,7 +142,7 @@ class DaemonProcess:
             self.process.wait()
 
 
-def measure(duration_s: float, *, settle_s: float = SETTLE_S,
+def measure(duration_s: float, *, settle_s: float = SETTLE_S, sim_ticks: int = 60,
             progress: Progress | None = None) -> dict[str, Any]:
     """The daemon's CPU share and memory in real time; see the module docstring."""
     from robotd.bench import simshare
@@ -170,7 +171,8 @@ def measure(duration_s: float, *, settle_s: float = SETTLE_S,
             daemon.kill()
             stop_bare_holder(bare)
         tables_saved = (daemon.state_dir / "tables.rbt").exists()
-    sim_cpu_ms = simshare.cpu_ms_per_tick()
+    # Paced as the daemon was (0.1 s apart): the simulator's share with the caches as cold.
+    sim_cpu_ms = simshare.cpu_ms_per_tick(sim_ticks, pace_s=0.1)
     sim_mem = simshare.memory_kb()
     elapsed_s = wall1 - wall0
     ticks = int(after["tick"]) - int(before["tick"])
@@ -220,7 +222,7 @@ def _target(name: str, value: float, limit: float, unit: str) -> dict[str, Any]:
 
 def run(quick: bool = False, progress: Progress | None = None) -> dict[str, Any]:
     """The real-time section: 60 s of the daemon (10 s with ``quick``)."""
-    return measure(10.0 if quick else 60.0, progress=progress)
+    return measure(10.0 if quick else 60.0, sim_ticks=40 if quick else 110, progress=progress)
 
 
 def format_table(result: dict[str, Any]) -> str:

@@ -158,15 +158,17 @@ def format_targets(targets: list[Target]) -> str:
     if not targets:
         return "targets: none measured in this run"
     width = max(len(row["name"]) for row in targets) + 2
-    lines = [f"{'target':<{width}}{'measured':>10}  {'limit':<14}verdict"]
+    lines = [f"{'section':<10}{'target':<{width}}{'measured':>10}  {'limit':<18}verdict"]
     for row in targets:
         limit = row["limit"]
-        if isinstance(limit, float) and math.isinf(limit):
+        if row["ok"] is None or limit is None or (isinstance(limit, float)
+                                                  and math.isinf(limit)):
             bound = "(figure only)"
         else:
             bound = f"{row['cmp']} {_value({'value': limit})} {row['unit']}".rstrip()
         verdict = {True: "met", False: "MISSED", None: "-"}[row["ok"]]
-        lines.append(f"{row['name']:<{width}}{_value(row):>10}  {bound:<14}{verdict}")
+        lines.append(f"{row.get('section', ''):<10}{row['name']:<{width}}{_value(row):>10}  "
+                     f"{bound:<18}{verdict}")
     return "\n".join(lines)
 
 

@@ -6,7 +6,11 @@ none of that exists, so the real-time figures are reported with and without this
 
 * :func:`cpu_ms_per_tick`: in this process, a ``sim://pbig`` HAL on simulated time driven the
   way the daemon drives it at 10 Hz (a frame read, odometry, a wheel and a head command per
-  tick, the camera at 15 fps), the CPU time of each tick's HAL calls;
+  tick, the camera at 15 fps), the CPU time of each tick's HAL calls, optionally paced by
+  real sleeps as in real time;
+* :func:`start_ms`: in a child that has imported everything else a daemon imports, the time
+  that importing ``sim_hal`` and opening the simulated HAL take (part of a simulated daemon's
+  start to READY=1, none of the robot's);
 * :func:`memory_kb`: in a child interpreter that has already imported everything the daemon
   imports, the resident set added by opening the simulated HAL and running it for a few
   seconds of simulated time (steady), and its peak above that (the noise bank's transient).
@@ -49,8 +53,41 @@ hal.close()
 """
 
 
-def cpu_ms_per_tick(ticks: int = 300, rate_hz: float = 10.0, fps: float = 15.0) -> float:
-    """Median CPU milliseconds of the simulator's work per daemon tick (see the module doc)."""
+_START_CHILD = f"""
+import time
+import numpy, cv2, zmq, msgpack, serial
+import robotd.cli, robotd.daemon, robotd.asm.brain, robotd.control, robotd.persist
+import robotd.pipeline, robotd.telemetry, robotd.vision.extract, robotd.vision.sensors
+from robotd.clock import SimClock
+from robotd.config import Config
+from robotd.hal.registry import create_hal, hal_settings
+started = time.perf_counter()
+hal = create_hal({SIM_URL!r}, hal_settings(Config(), SimClock()))  # imports sim_hal
+hal.open()
+print((time.perf_counter() - started) * 1e3)
+hal.close()
+"""
+
+
+def start_ms(repeats: int = 3) -> float:
+    """Median milliseconds a daemon's start spends on the simulator: its imports and open."""
+    times: list[float] = []
+    for _ in range(repeats):
+        result = subprocess.run([sys.executable, "-c", _START_CHILD], capture_output=True,
+                                text=True, env=clean_env(), timeout=120, check=False)
+        if result.returncode != 0:
+            raise BenchError(f"the simulator start child failed: {result.stderr[-300:]}")
+        times.append(float(result.stdout.strip().splitlines()[-1]))
+    return statistics.median(times)
+
+
+def cpu_ms_per_tick(ticks: int = 300, rate_hz: float = 10.0, fps: float = 15.0, *,
+                    pace_s: float = 0.0) -> float:
+    """Median CPU milliseconds of the simulator's work per daemon tick (see the module doc).
+
+    ``pace_s``: really sleep this long between ticks, as a real-time daemon does (the caches
+    go cold in between, which on a busy machine makes the same work dearer).
+    """
     from robotd.clock import SimClock
     from robotd.config import ActionsConfig
     from robotd.hal.registry import HalSettings, create_hal
@@ -64,6 +101,8 @@ def cpu_ms_per_tick(ticks: int = 300, rate_hz: float = 10.0, fps: float = 15.0) 
     try:
         for i in range(ticks):
             clock.advance(1.0 / rate_hz)
+            if pace_s > 0 and i >= 10:  # ten hot ticks first: the first frames, caches
+                time.sleep(pace_s)
             started = time.thread_time()
             hal.camera.latest()
             hal.drive.odometry()
@@ -72,7 +111,8 @@ def cpu_ms_per_tick(ticks: int = 300, rate_hz: float = 10.0, fps: float = 15.0) 
             left, right = speeds[(i // 10) % len(speeds)]  # each primitive for 1 s
             hal.drive.set_wheel_speeds(left, right)
             hal.pantilt.set_angles(0.0, -20.0)
-            samples.append(time.thread_time() - started)
+            if i >= 10:
+                samples.append(time.thread_time() - started)
             if arena is not None and arena.outcome() is not None:
                 arena.reset()
     finally:

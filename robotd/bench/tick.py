@@ -132,9 +132,13 @@ def _blocks(values: list[float], n_blocks: int) -> list[list[float]]:
     return [values[i * size:(i + 1) * size] for i in range(n_blocks) if values[i * size:]]
 
 
-def measure(ticks: int, blocks: int, *, seed: int = 1,
+def measure(ticks: int, blocks: int, *, seed: int = 1, pace_s: float = 0.0,
             progress: Progress | None = None) -> dict[str, Any]:
-    """Tick a real daemon ``ticks`` times on simulated time; see the module docstring."""
+    """Tick a real daemon ``ticks`` times on simulated time; see the module docstring.
+
+    ``pace_s``: really sleep this long before each measured tick, as the daemon does between
+    its real-time ticks (other processes then evict its caches: the *paced* figures).
+    """
     import cv2
 
     from robotd.bench.vision import _Bare  # the very kernels the vision section compares to
@@ -171,6 +175,8 @@ def measure(ticks: int, blocks: int, *, seed: int = 1,
                 measured = i >= WARMUP_TICKS
                 next_s += period_s
                 clock.sleep_until(next_s)
+                if measured and pace_s > 0:
+                    time.sleep(pace_s)
                 # The world: physics to now and the frame exposed by now (outside the tick).
                 started, started_cpu = time.perf_counter(), time.thread_time()
                 frame = hal.camera.latest()
@@ -282,10 +288,38 @@ def _target(name: str, value: float, limit: float, unit: str) -> dict[str, Any]:
             "ok": bool(math.isfinite(value) and value <= limit)}
 
 
+def paced_summary(result: dict[str, Any], pace_s: float) -> dict[str, Any]:
+    """The few figures of a paced measurement that the report shows."""
+    stages = result["stages"]
+    return {"ticks": result["ticks"], "pace_s": pace_s,
+            "stages": {name: {k: stages[name][k] for k in ("p50_ms", "p99_ms", "cpu_p50_ms")}
+                       for name in STAGES},
+            "simulator_cpu_p50_ms": result["simulator"]["cpu_p50_ms"],
+            "bare_median_ms": result["bare_median_ms"]}
+
+
 def run(quick: bool = False, progress: Progress | None = None) -> dict[str, Any]:
-    """The tick section: 600 ticks in 5 blocks with ``quick``, else 4000 in 10."""
-    ticks, blocks = (600, 5) if quick else (4000, 10)
-    return measure(ticks, blocks, progress=progress)
+    """The tick section: 600 ticks in 5 blocks with ``quick``, else 4000 in 10.
+
+    Then a few ticks paced as in real time (30 with ``quick``, else 150, 0.1 s apart): what
+    the same tick costs when the daemon sleeps between ticks and its caches go cold, which is
+    what the real-time CPU share sees.  The targets are judged on the back-to-back ticks.
+    """
+    ticks, blocks, paced = (600, 5, 30) if quick else (4000, 10, 150)
+
+    def main_part(fraction: float) -> None:
+        if progress is not None:
+            progress(0.7 * fraction)
+
+    def paced_part(fraction: float) -> None:
+        if progress is not None:
+            progress(0.7 + 0.3 * fraction)
+
+    result = measure(ticks, blocks, progress=main_part)
+    pace_s = 0.1
+    result["paced"] = paced_summary(measure(paced, 1, pace_s=pace_s, progress=paced_part),
+                                    pace_s)
+    return result
 
 
 def format_table(result: dict[str, Any]) -> str:
@@ -307,6 +341,14 @@ def format_table(result: dict[str, Any]) -> str:
     lines.append(f"  {'simulator':<14}{sim['p50_ms']:9.3f}{sim['p99_ms']:9.3f}"
                  f"{sim['max_ms']:9.2f}{sim['mean_ms']:9.3f}{sim['cpu_p50_ms']:9.3f}"
                  "            (world step + render: not in the tick)")
+    paced = result.get("paced")
+    if paced:
+        p_total, p_vision = paced["stages"]["total"], paced["stages"]["vision"]
+        lines.append(f"  paced as in real time ({paced['ticks']} ticks, {paced['pace_s']:g} s "
+                     f"apart, caches cold): tick p50 {p_total['p50_ms']:.3f} ms (CPU "
+                     f"{p_total['cpu_p50_ms']:.3f}), vision {p_vision['p50_ms']:.3f}, bare "
+                     f"kernels {paced['bare_median_ms']:.3f}, simulator CPU "
+                     f"{paced['simulator_cpu_p50_ms']:.3f}")
     gc_info = result["gc"]
     lines.append(f"  tick / bare kernels {result['ratio_tick_to_bare']:.2f}x (median of "
                  f"{result['blocks']} blocks {result['ratio_tick_to_bare_blocks_median']:.2f}x); "

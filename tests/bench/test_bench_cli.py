@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 from pathlib import Path
@@ -32,20 +33,27 @@ def test_quick_tick_section_gives_one_json_document(robotd_cmd: list[str],
     assert tick["result"]["ticks"] == 600 and tick["result"]["frames"] >= 590
     assert tick["result"]["simulator"]["p50_ms"] > 0  # measured, and not in the tick
     assert tick["result"]["ratio_tick_to_bare"] > 0
+    paced = tick["result"]["paced"]
+    assert paced["ticks"] == 30 and paced["pace_s"] == 0.1
+    assert paced["stages"]["total"]["cpu_p50_ms"] > 0
     names = {t["name"] for t in doc["targets"]}
     assert {"tick p50 (wall)", "tick p99 (wall)", "tick / bare vision kernels"} <= names
     assert doc["machine"]["cores"] >= 1 and "numpy" in doc["libraries"]
 
 
-def test_table_for_people(robotd_cmd: list[str], subprocess_env: dict[str, str],
-                          tmp_path: Path) -> None:
-    pytest.importorskip("matplotlib")
+def test_table_for_people_and_the_plot(robotd_cmd: list[str], subprocess_env: dict[str, str],
+                                       tmp_path: Path) -> None:
     out = tmp_path / "bench.png"
-    result = _bench(robotd_cmd, subprocess_env, "--quick", "--only=tick", "--plot", str(out))
+    plot = importlib.util.find_spec("matplotlib") is not None  # the optional extra
+    # The cheapest section (the tick section's figures are checked above, from JSON).
+    result = _bench(robotd_cmd, subprocess_env, "--quick", "--only=asm",
+                    *(["--plot", str(out)] if plot else []))
     assert result.returncode == 0, result.stderr
-    assert "target" in result.stdout and "== tick:" in result.stdout
-    assert "robotd bench:" in result.stdout and f"plot: {out}" in result.stdout
-    assert out.read_bytes()[:4] == b"\x89PNG"
+    assert "target" in result.stdout and "== asm:" in result.stdout
+    assert "machine: " in result.stdout and "robotd bench:" in result.stdout
+    if plot:
+        assert f"plot: {out}" in result.stdout
+        assert out.read_bytes()[:4] == b"\x89PNG"
 
 
 @pytest.mark.parametrize(("args", "message"), [

@@ -86,7 +86,7 @@ def test_growth_child_samples_memory_and_tables() -> None:
 
 
 def test_realtime_measures_a_real_daemon_and_stops_it() -> None:
-    result = realtime.measure(1.0, settle_s=0.3)
+    result = realtime.measure(1.0, settle_s=0.3, sim_ticks=15)
     assert result["exit_code"] == 0 and result["tables_saved"]
     assert 5 <= result["ticks"] <= 16  # ~10 Hz for ~1 s
     assert 0 < result["cpu_pct"] < 100
@@ -103,4 +103,7 @@ def test_ready_times_the_daemon_and_the_bare_imports_side_by_side() -> None:
     assert result["repeats"] == 1
     assert result["daemon_ms"] > 0 and result["bare_ms"] > 0
     assert result["ratio"] == pytest.approx(result["daemon_ms"] / result["bare_ms"])
+    assert 0 < result["simulator_ms"] < result["daemon_ms"]
+    assert result["robot_ratio"] == pytest.approx(
+        (result["daemon_ms"] - result["simulator_ms"]) / result["bare_ms"])
     assert "READY=1" in ready.format_table(result)
