@@ -230,3 +230,39 @@ def plain(value: Any) -> Any:
 def to_json(document: dict[str, Any]) -> str:
     """The document as one JSON text (strict: no NaN)."""
     return json.dumps(plain(document), indent=1, allow_nan=False)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m robotd.bench.report RUN.json``: the table of a saved ``--json`` document."""
+    import argparse
+    import sys
+
+    parser = argparse.ArgumentParser(prog="python -m robotd.bench.report",
+                                     description="Print the table of a saved robotd bench "
+                                     "--json document (and optionally draw its plot).")
+    parser.add_argument("document", metavar="RUN.json")
+    parser.add_argument("--plot", metavar="OUT.png")
+    args = parser.parse_args(argv)
+    try:
+        with open(args.document, encoding="utf-8") as stream:
+            document = json.load(stream)
+        if not isinstance(document, dict) or document.get("schema") != SCHEMA:
+            raise ValueError(f"not a {SCHEMA} document")
+    except (OSError, ValueError) as exc:
+        print(f"robotd: error: {args.document}: {exc}", file=sys.stderr)
+        return 2
+    print(format_report(document))
+    if args.plot:
+        from robotd.bench.plot import check_plot_path, write_plot
+        from robotd.bench.procfs import BenchError
+
+        try:
+            write_plot(document, check_plot_path(args.plot))
+        except BenchError as exc:
+            print(f"robotd: error: {exc}", file=sys.stderr)
+            return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
