@@ -72,6 +72,8 @@ class ActionPatternLayer:
         self.activations: Counter[str] = Counter()
         #: self-generated reward collected per pattern (1 each time its reward state is reached)
         self.rewards: Counter[str] = Counter()
+        #: firings that ended in the pattern's failure state
+        self.failures: Counter[str] = Counter()
         self._current: Primitive = STOP
         self._until_s = float("-inf")
         self._pending: tuple[Hashable, int] | None = None  # (state, action) awaiting s'
@@ -128,6 +130,7 @@ class ActionPatternLayer:
         self.steps.clear()
         self.activations.clear()
         self.rewards.clear()
+        self.failures.clear()
 
     def at_boundary(self, now_s: float) -> bool:
         """Whether the current primitive has run its course (a new one is due)."""
@@ -159,7 +162,7 @@ class ActionPatternLayer:
         self._current = STOP
         self._until_s = float("-inf")
 
-    def _close_pending(self, percept: Percept, *, reached: bool) -> None:
+    def _close_pending(self, percept: Percept, *, reached: bool, failed: bool = False) -> None:
         if self._pending is None or self.active is None:
             self._pending = None
             return
@@ -168,7 +171,7 @@ class ActionPatternLayer:
         self._pending = None
         if self.learning and pattern.learned:
             pattern.learn(state, action, 1.0 if reached else 0.0, pattern.state(percept),
-                          reached)
+                          reached or failed)
 
     def tick(self, percept: Percept) -> LayerTick:
         """Hold the current primitive, or, at a boundary, reward, learn and choose anew."""
@@ -185,6 +188,14 @@ class ActionPatternLayer:
             self._close_pending(percept, reached=True)
             self._close_journal(True)  # a successful sequence: it is the pattern now (IV.D)
             self.status = PatternStatus.REACHED
+            self._current = STOP
+            self._until_s = float("-inf")
+            return
+        if pattern.failed(percept):
+            self._close_pending(percept, reached=False, failed=True)
+            self._close_journal(True)
+            self.failures[pattern.name] += 1
+            self.status = PatternStatus.GAVE_UP
             self._current = STOP
             self._until_s = float("-inf")
             return

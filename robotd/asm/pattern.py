@@ -43,9 +43,21 @@ class ActionPattern(abc.ABC):
         """The pattern's sensory state in this percept."""
         return self._state_fn(percept)
 
+    #: the pattern's failure state, if it has one (see :meth:`failed`)
+    failure_fn: RewardFn | None = None
+
     def reached(self, percept: Percept) -> bool:
         """Whether the percept is this pattern's reward state."""
         return self._reward_fn(percept)
+
+    def failed(self, percept: Percept) -> bool:
+        """Whether the percept is a state in which the pattern has failed its purpose.
+
+        ``move-to-the-position`` fails when it runs into the box (it would push it away from
+        where it was walking to).  A failure ends the firing as a terminal transition without
+        reward: the learner learns that the action leads nowhere.
+        """
+        return self.failure_fn is not None and self.failure_fn(percept)
 
     @abc.abstractmethod
     def choose(self, percept: Percept, state: Hashable, explore: bool) -> int | str:

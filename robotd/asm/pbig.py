@@ -205,6 +205,7 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
         "search": SearchPattern("search", ("box", "goal"), **search_kw),
         **charge_patterns(config, rules, search_kw),
     }
+    failure = {"move-to-the-position": _runs_into_box}
     for name in LEARNED_PBIG:
         if learners is None:
             patterns[name] = HandPattern(name, state_fn[name], reward[name], hand_rule[name])
@@ -213,4 +214,11 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
             patterns[name] = LearnedPattern(
                 name, state_fn[name], reward[name], learners[name], actions,
                 keep_memory_of_failures=keep_memory_of_failures)
+            # Only a learner needs to be told: a hand-coded rule knows what it is doing.
+            patterns[name].failure_fn = failure.get(name)
     return patterns
+
+
+def _runs_into_box(p: Percept) -> bool:
+    """Touching the box, in front: walking round it must not push it (move-to's failure)."""
+    return p.band("box") == 0 and abs(p.bearing_deg("box")) <= 45.0

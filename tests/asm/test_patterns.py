@@ -210,3 +210,19 @@ def test_the_bump_reflex_turns_away_from_a_wall_but_not_from_the_box() -> None:
     assert layer.steps["p"] == 4 and layer.reflexes == 1
     box = dataclasses.replace(percept(2.0, box=(5.0, 0.2)), bumpers=(True, True))
     assert layer.tick(box).command.action == "moveF"  # pushing the box is no bump
+
+
+def test_a_failure_state_ends_the_firing_as_a_terminal_transition_without_reward() -> None:
+    learner = SPQL(n_actions=len(PRIMITIVES), seed=0, q_init=0.5)
+    pattern = LearnedPattern("p", lambda p: "s" if p.band("box") != 0 else "hit",
+                             lambda p: False, learner)
+    pattern.failure_fn = lambda p: p.band("box") == 0
+    layer = make_layer({"p": pattern})
+    layer.fire("p", percept(0.0, box=(0.0, 1.0)))
+    action = layer.tick(percept(0.0, box=(0.0, 1.0))).command.action
+    out = layer.tick(percept(0.5, box=(0.0, 0.1)))
+    assert out.status is PatternStatus.GAVE_UP and layer.failures["p"] == 1
+    # done=True: no bootstrapping from "hit", so the tried action falls below the untried
+    values = learner.q_values("s")
+    tried = PRIMITIVES.index(action)
+    assert values[tried] < 0.5 and all(v == 0.5 for i, v in enumerate(values) if i != tried)
