@@ -347,6 +347,9 @@ def _default_primitives() -> dict[str, PrimitiveActionConfig]:
         # 14 deg per step on the spot: about one bearing state near straight ahead
         "turnL": PrimitiveActionConfig(-50.0, 50.0),
         "turnR": PrimitiveActionConfig(50.0, -50.0),
+        # 43 deg per step: turning round to a box behind the robot
+        "turnLL": PrimitiveActionConfig(-150.0, 150.0),
+        "turnRR": PrimitiveActionConfig(150.0, -150.0),
     }
 
 
@@ -410,7 +413,7 @@ def _default_repertoires() -> dict[str, tuple[str, ...]]:
     return {
         "move-to-the-position": ("moveF", "moveFFL", "moveFFR", "moveFL", "moveFR", "turnL",
                                  "turnR"),
-        "turn": ("turnL", "turnR"),
+        "turn": ("turnL", "turnR", "turnLL", "turnRR"),
         "push": ("moveF", "moveFFL", "moveFFR"),
     }
 

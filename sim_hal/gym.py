@@ -6,9 +6,9 @@ Importing this module registers the env (Gymnasium is the optional extra ``gym``
     import sim_hal.gym  # noqa: F401  (registers robotd/PBIG-v0)
     env = gymnasium.make("robotd/PBIG-v0", obs="state")
 
-**Actions**: ``Discrete(7)``, the daemon's primitive motor actions (``robotd.config``'s
+**Actions**: ``Discrete(9)``, the daemon's primitive motor actions (``robotd.config``'s
 ``[actions.primitives]``, the paper's Fig. 8a names), in this order: moveF, moveFFL, moveFFR,
-moveFL, moveFR, turnL, turnR.  Each is held for ``action_duration_s`` (0.5 s) of
+moveFL, moveFR, turnL, turnR, turnLL, turnRR.  Each is held for ``action_duration_s`` (0.5 s) of
 simulated time, so one step is one primitive action.  The head stays at pan 0, the default tilt.
 
 **Observations** (``obs=``):

@@ -145,7 +145,11 @@ class SteeringRules:
         gamma = cast(tuple[int, ...], state)[0]
         if gamma == UNKNOWN_INDEX:
             return "turnL"
-        return "turnL" if self.angle(gamma) > 0 else "turnR"
+        angle = self.angle(gamma)
+        fast = abs(angle) > 40.0
+        if angle > 0:
+            return "turnLL" if fast else "turnL"
+        return "turnRR" if fast else "turnR"
 
     def push(self, p: Percept, state: Hashable) -> str:
         """Drive into the box, steering to keep it on the line to the goal."""

@@ -110,6 +110,7 @@ def test_bad_actions_and_steps_before_reset_are_refused() -> None:
     with pytest.raises(gymnasium.error.ResetNeeded):
         env.step(0)
     env.reset(seed=0)
-    with pytest.raises(ValueError, match="action 8"):
-        env.step(8)
+    n = len(ActionsConfig().primitives)
+    with pytest.raises(ValueError, match=f"action {n}"):
+        env.step(n)
     env.close()
