@@ -1,0 +1,78 @@
+"""``robotd experiment pbig`` as a user runs it: the JSON document, bad input, and moving a
+robot's tables to another robot, which then does the task as well without learning."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SMALL = "[camera]\nwidth_px = 160\nheight_px = 120\n"  # a quarter of the pixels: a faster test
+
+
+def robotd(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "robotd", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+@pytest.fixture
+def small_config(tmp_path: Path) -> Path:
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL)
+    return path
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--trials", "0"], "--trials must be in [1, 1000]"),
+    (["--seeds", "0"], "--seeds must be at least 1"),
+    (["--no-learn"], "--no-learn needs --tables FILE"),
+    (["--tables", "/nonexistent.rbt"], "no such tables file"),
+    (["--learner", "sarsa"], "invalid choice"),
+])
+def test_bad_arguments_are_one_line_and_exit_2(args: list[str], message: str) -> None:
+    result = robotd("experiment", "pbig", *args, timeout=60)
+    assert result.returncode == 2
+    assert message in result.stderr and "Traceback" not in result.stderr
+
+
+def test_tables_learned_by_one_robot_do_the_task_on_another(tmp_path: Path,
+                                                            small_config: Path) -> None:
+    learned = tmp_path / "a.rbt"
+    first = robotd("experiment", "pbig", "--config", str(small_config), "--learner", "spql",
+                   "--trials", "2", "--starts", "1", "--seed", "5", "--json",
+                   "--save-tables", str(learned))
+    assert first.returncode == 0, first.stderr
+    report = json.loads(first.stdout)
+    for key in ("learner", "trials", "success_rate", "steps_per_pattern", "total_steps",
+                "learning_curve"):
+        assert key in report
+    assert report["learner"] == "spql" and report["trials"] == 2
+    assert 0.0 <= report["success_rate"] <= 1.0
+    assert set(report["steps_per_pattern"]) >= {"move-to-the-position", "turn", "push"}
+    assert report["total_steps"] == pytest.approx(sum(
+        report["steps_per_pattern"][n] for n in ("move-to-the-position", "turn", "push")),
+        abs=0.02)
+
+    # Robot B: an empty state directory, the tables imported from robot A's export.
+    state_b = tmp_path / "robot-b"
+    imported = robotd("tables", "import", str(learned), "--state-dir", str(state_b),
+                      "--mode", "replace", timeout=60)
+    assert imported.returncode == 0, imported.stderr
+    exported = tmp_path / "b.rbt"
+    assert robotd("tables", "export", "--state-dir", str(state_b), "-o", str(exported),
+                  timeout=60).returncode == 0
+
+    def no_learn(tables: Path) -> dict:
+        run = robotd("experiment", "pbig", "--config", str(small_config), "--learner", "spql",
+                     "--trials", "1", "--starts", "1", "--seed", "9", "--json", "--tables",
+                     str(tables), "--no-learn")
+        assert run.returncode == 0, run.stderr
+        return json.loads(run.stdout)
+
+    on_a, on_b = no_learn(learned), no_learn(exported)
+    assert on_b["success_rate"] == on_a["success_rate"]
+    assert on_b["steps_per_pattern"] == on_a["steps_per_pattern"]
+    assert [e["steps"] for e in on_b["evaluation"]] == [e["steps"] for e in on_a["evaluation"]]
