@@ -9,12 +9,16 @@ rendering every exposure, learning online, autosaving, publishing telemetry) and
 * ``rss_kb`` / ``hwm_kb`` from ``/proc/self/status`` (VmRSS, VmHWM);
 * the tables: Q-table states and LTM edges of every learner (the three learned action
   patterns and the plan's), DBMs in the reactive plan;
+* the bytes of the tables' Python objects (the learners), and of one plain-data snapshot of
+  them as a save takes (the autosaver's writer keeps the last one until the next save);
 * leak indicators: Python objects the collector tracks and ``sys.getallocatedblocks()``.
 
 A child of its own, so the figures are the daemon's alone (not the bench's heap).  The growth
 reported is between the sample at 20k ticks (2k), once the caches and the first episodes'
 tables are in place, and the last: target <= 1 MB of RSS, with the LTM bounded by
-``[learn] max_ltm_edges``.
+``[learn] max_ltm_edges``.  While the robot still learns its tables grow, legitimately, so
+the growth they do not explain (RSS growth minus the tables' and the snapshot's) is the leak
+indicator; and their bytes per LTM edge, times the bound, say what a full memory will cost.
 """
 
 from __future__ import annotations
@@ -22,12 +26,14 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import math
 import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from types import BuiltinFunctionType, FunctionType, MethodType, ModuleType
 from typing import Any
 
 from robotd.bench.procfs import BenchError, clean_env, parse_status, warm_bytecode
@@ -39,6 +45,24 @@ QUICK = {"ticks": 6_000, "every": 1_000, "baseline": 2_000}
 Progress = Callable[[float], None]
 
 
+_NOT_DATA = (type, ModuleType, FunctionType, BuiltinFunctionType, MethodType)
+
+
+def deep_size(*roots: object) -> int:
+    """Bytes of the objects reachable from ``roots`` (each counted once; code is not data)."""
+    seen: set[int] = set()
+    stack = list(roots)
+    total = 0
+    while stack:
+        obj = stack.pop()
+        if id(obj) in seen or isinstance(obj, _NOT_DATA):
+            continue
+        seen.add(id(obj))
+        total += sys.getsizeof(obj)
+        stack.extend(gc.get_referents(obj))
+    return total
+
+
 def _sample(daemon: Any, started: float) -> dict[str, Any]:
     """One sample of the child's memory and tables."""
     memory = parse_status(Path("/proc/self/status").read_text())
@@ -46,6 +70,10 @@ def _sample(daemon: Any, started: float) -> dict[str, Any]:
     learners = {name: pattern.learner for name, pattern in brain.learned_patterns().items()}
     learners["plan"] = brain.plan_learner.learner
     return {
+        # The live tables' Python objects, and one plain-data snapshot of them as a save
+        # takes (the autosaver's writer holds the last one until the next save).
+        "tables_kb": deep_size(*learners.values()) // 1024,
+        "snapshot_kb": deep_size(brain.state_dict()) // 1024,
         "tick": daemon.tick_count,
         "sim_s": round(daemon.clock.monotonic(), 1),
         "wall_s": round(time.perf_counter() - started, 2),
@@ -139,14 +167,30 @@ def _result(head: dict[str, Any], samples: list[dict[str, Any]], *, baseline: in
         "gc_objects_growth": last["gc_objects"] - base["gc_objects"],
         "allocated_blocks_growth": last["allocated_blocks"] - base["allocated_blocks"],
         "ltm_edges_growth": sum(last["ltm_edges"].values()) - sum(base["ltm_edges"].values()),
+        "tables_growth_kb": last["tables_kb"] - base["tables_kb"],
+        "snapshot_growth_kb": last["snapshot_kb"] - base["snapshot_kb"],
         "q_states_growth": sum(last["q_states"].values()) - sum(base["q_states"].values()),
         "max_ltm_edges": max_edges,
         "largest_ltm": largest_ltm,
     }
+    # What the tables' own growth does not explain: the leak indicator.
+    result["unexplained_growth_kb"] = (result["rss_growth_kb"] - result["tables_growth_kb"]
+                                       - result["snapshot_growth_kb"])
+    # Live tables plus a snapshot per LTM edge added (the Q rows grow along, and are in it);
+    # times the bound, what a full memory will cost.
+    added = result["ltm_edges_growth"]
+    per_edge = ((result["tables_growth_kb"] + result["snapshot_growth_kb"]) * 1024 / added
+                if added > 0 else math.nan)
+    n_learners = len(last["ltm_edges"])
+    result["bytes_per_ltm_edge"] = per_edge
+    result["tables_at_bound_mb"] = per_edge * max_edges * n_learners / 2**20
     result["targets"] = [
         {"name": f"RSS growth {_ticks(base['tick'])}..{_ticks(last['tick'])} ticks",
          "value": result["rss_growth_kb"] / 1024, "limit": TARGET_GROWTH_KB / 1024,
          "unit": "MB", "ok": result["rss_growth_kb"] <= TARGET_GROWTH_KB},
+        {"name": "RSS growth beyond the tables' own", "value":
+         result["unexplained_growth_kb"] / 1024, "limit": TARGET_GROWTH_KB / 1024, "unit": "MB",
+         "ok": result["unexplained_growth_kb"] <= TARGET_GROWTH_KB},
         {"name": "largest LTM / max_ltm_edges", "value": largest_ltm / max_edges,
          "limit": 1.0, "unit": "x", "ok": largest_ltm <= max_edges},
     ]
@@ -168,9 +212,11 @@ def format_table(result: dict[str, Any]) -> str:
              f"{result['wall_s']:.0f} s ({result['ms_per_tick']:.2f} ms per tick with the "
              "simulator), a child process",
              f"  {'tick':>8}{'RSS MB':>9}{'HWM MB':>9}{'Q states':>10}{'LTM edges':>11}"
-             f"{'DBMs':>6}{'episodes':>10}{'gc objects':>12}{'blocks':>10}"]
+             f"{'tables KB':>11}{'snap KB':>9}{'DBMs':>6}{'episodes':>10}{'gc objects':>12}"
+             f"{'blocks':>10}"]
     lines.extend(f"  {s['tick']:>8}{s['rss_kb'] / 1024:9.1f}{s['hwm_kb'] / 1024:9.1f}"
                  f"{sum(s['q_states'].values()):>10}{sum(s['ltm_edges'].values()):>11}"
+                 f"{s['tables_kb']:>11}{s['snapshot_kb']:>9}"
                  f"{s['dbms']:>6}{s['episodes']:>10}{s['gc_objects']:>12}"
                  f"{s['allocated_blocks']:>10}"
                  for s in [result["after_setup"], *result["samples"]])
@@ -181,6 +227,12 @@ def format_table(result: dict[str, Any]) -> str:
                  f"LTM edges {result['ltm_edges_growth']:+d}, Q states "
                  f"{result['q_states_growth']:+d}; largest LTM {result['largest_ltm']} of "
                  f"max_ltm_edges {result['max_ltm_edges']}")
+    lines.append(f"  the tables grew {result['tables_growth_kb']:+d} KB and a save's snapshot "
+                 f"{result['snapshot_growth_kb']:+d} KB: RSS growth beyond them "
+                 f"{result['unexplained_growth_kb'] / 1024:+.2f} MB; "
+                 f"{result['bytes_per_ltm_edge']:.0f} B of tables + snapshot per LTM edge "
+                 f"added, so {result['tables_at_bound_mb']:.0f} MB with every learner's LTM "
+                 "at max_ltm_edges")
     return "\n".join(lines)
 
 

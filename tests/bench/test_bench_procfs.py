@@ -68,6 +68,14 @@ def test_a_missing_optional_section_says_what_is_missing() -> None:
         file_missing.load()
 
 
+def test_deep_size_counts_what_is_reachable_once() -> None:
+    shared = list(range(1000))
+    alone = growth.deep_size(shared)
+    assert alone > 8 * 1000
+    assert growth.deep_size([shared, shared]) < alone + 200  # the list once, not twice
+    assert growth.deep_size({"f": len}) < 1000  # functions and types are code, not data
+
+
 def test_growth_child_samples_memory_and_tables() -> None:
     fractions: list[float] = []
     result = growth.measure(400, 100, 200, progress=fractions.append)
@@ -78,8 +86,13 @@ def test_growth_child_samples_memory_and_tables() -> None:
     assert last["rss_kb"] > 10_000 and last["hwm_kb"] >= last["rss_kb"]
     assert set(last["q_states"]) >= {"push", "turn", "plan"}
     assert result["largest_ltm"] <= result["max_ltm_edges"]
-    assert [t["name"] for t in result["targets"]] == ["RSS growth 200..400 ticks",
-                                                      "largest LTM / max_ltm_edges"]
+    assert [t["name"] for t in result["targets"]] == [
+        "RSS growth 200..400 ticks", "RSS growth beyond the tables' own",
+        "largest LTM / max_ltm_edges"]
+    assert last["tables_kb"] > 0 and last["snapshot_kb"] > 0
+    assert result["unexplained_growth_kb"] == (result["rss_growth_kb"]
+                                               - result["tables_growth_kb"]
+                                               - result["snapshot_growth_kb"])
     assert "LTM edges" in growth.format_table(result)
     with pytest.raises(ValueError, match="every <= baseline < ticks"):
         growth.measure(100, 50, 100)
