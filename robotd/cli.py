@@ -201,11 +201,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     # bench ------------------------------------------------------------------------------------
     bench = sub.add_parser("bench", help="the performance budget, side by side")
-    bench.add_argument("--json", action="store_true")
-    bench.add_argument("--plot", metavar="OUT.png")
+    bench.add_argument("--json", action="store_true",
+                       help="one JSON document on stdout instead of the table")
+    bench.add_argument("--plot", metavar="OUT.png",
+                       help="also draw the tick-time distribution and the learning curves "
+                            "(needs matplotlib, the plot extra)")
     bench.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
     bench.add_argument("--only", action="append", metavar="SECTION",
-                       help="run only this section (repeatable)")
+                       help="run only this section (repeatable, or comma-separated): tick, "
+                            "vision, asm, telemetry, learning, persist, sim, realtime (cpu, "
+                            "memory), growth, ready")
     bench.set_defaults(handler=_handler("robotd.bench:cmd_bench"))
     return parser
 
