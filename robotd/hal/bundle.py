@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import enum
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 from robotd.errors import HalError
@@ -53,7 +53,6 @@ class Hal:
     drive: Drive
     power: Power
     arena: Arena | None = None
-    _closers: list[Device] = field(default_factory=list, repr=False)
 
     def devices(self) -> tuple[Device, ...]:
         """The devices in the order they are opened (closed in reverse)."""
