@@ -426,7 +426,8 @@ class AsmConfig:
     *in position* when the box lies on its line of sight to the goal (bearings within
     ``align_tol_deg``, the box nearer than the goal and within ``position_distance_m``), and
     *facing* when, in position, the box is within ``face_tol_deg`` of straight ahead.
-    See docs/asm.md.
+    See docs/asm.md, which also says why the reactive plan layer's values (from
+    ``push_drive`` on: Eq. 1's drives and gains, Eq. 2, plan learning) are what they are.
     """
 
     plan: Literal["designed", "pbig", "innate"] = "designed"  # the starting plan (asm/plans.py)
@@ -452,8 +453,6 @@ class AsmConfig:
     gaze_dwell_s: float = 0.6  # how long the head looks at one object before the other
     search_pan_speed_deg_s: float = 120.0
     charged_fraction: float = 0.95  # the charging task is satisfied at this charge
-    # The reactive plan layer: Eq. 1's drives and gains, Eq. 2, plan learning (III.B).
-    # docs/asm.md says why each value is what it is (the hysteresis it gives, the trials).
     push_drive: float = 0.5  # the constant internal state of box pushing
     battery_drive_gain: float = 1.5  # the battery drive at battery_low_fraction and below
     battery_low_fraction: float = 0.0  # the charge at which the battery drive is at its gain

@@ -184,7 +184,7 @@ class AsmBrain:
                 percept, released):
             return
         self._stale = 0
-        self._finish_firing(percept, released)
+        self._finish_firing(percept, released, interrupted=entering)
         situation = self._task_pf(task, released)
         if entering:
             self.plan_learner.enter(task, situation)
@@ -254,9 +254,17 @@ class AsmBrain:
         if dbm is not None:
             self._repeats[(task.name, dbm.pf, dbm.pattern)] += 1
 
-    def _finish_firing(self, percept: Percept, released: frozenset[str]) -> None:
-        """A firing ends: the plan learner's step 4 (past PF, pattern -> current PF)."""
+    def _finish_firing(self, percept: Percept, released: frozenset[str], *,
+                       interrupted: bool = False) -> None:
+        """A firing ends: the plan learner's step 4 (past PF, pattern -> current PF).
+
+        ``interrupted``: cut short from outside (a task switch, the end of a trial), which
+        teaches nothing about the pattern.
+        """
         if self.fired_pf is None or self.fired_task is None or self.fired_pattern is None:
+            return
+        if interrupted:
+            self.fired_pf = None
             return
         sbm = self.plan.sbm(self.fired_task)
         current = self._task_pf(sbm, released)
@@ -282,7 +290,7 @@ class AsmBrain:
         if percept is not None and keep:
             released = frozenset(n for n, f in self.filters.items()
                                  if f.value(percept) >= f.threshold)
-            self._finish_firing(percept, released)
+            self._finish_firing(percept, released, interrupted=outcome is not Outcome.SUCCESS)
         self.layer.end_episode(keep, percept if keep else None)
         self.outcomes[outcome.value] += 1
         self.episodes += 1

@@ -6,10 +6,16 @@ charger's discrete state ``(charger bearing state, charger band)``:
 =====================  ========================================================
 pattern                reward state
 =====================  ========================================================
-``search-charger``     the charger is known
+``search-charger``     the charger is known (the head sweeps, then the robot turns)
 ``approach-charger``   the charger at touching distance, or charging
-``dock``               charged (it creeps onto the dock, then keeps still)
+``dock``               charging (it creeps onto the dock, straight at the charger)
 =====================  ========================================================
+
+Docking ends the charging task's sequence: the plan then rests on the dock (no pattern runs,
+so nothing gives up after ``pattern_step_limit`` primitives) until the battery reads
+``charged_fraction`` (:mod:`robotd.asm.plans`).  The simulator charges a robot whose centre
+is on the dock plate facing the panel within 35 deg; ``dock`` steers finely, so it arrives
+nearly square.
 """
 
 from __future__ import annotations

@@ -15,12 +15,18 @@ filter              released when                                               
 ``in_position``     on the line (box between robot and goal), not yet facing it   box
 ``facing``          in position and the box straight ahead: ready to push         box
 ``box_in_goal``     the box is in the goal (the task's consummation)              box
-``charger_lost``    the charger is not known                                      charge
-``charger_seen``    known, not yet touching                                       charge
+``charger_lost``    the charger is not known (and not charging)                   charge
+``charger_seen``    known, not yet touching, not charging                         charge
 ``charger_near``    touching distance, not charging                               charge
-``docked``          charging                                                      charge
-``charged``         the charge has reached ``charged_fraction`` (consummation)    charge
+``docked``          charging: the end of the learned sequence (the task's goal)   charge
+``charged``         the charge reads ``charged_fraction`` or more: the SBM lets   charge
+                    go (on the dock the reading includes the charging current)
 ==================  ============================================================  ==========
+
+The charging filters are exhaustive and, but for ``charged``, mutually exclusive.  Once
+docked, the robot rests (no pattern runs) until ``charged``: resting is the consummatory act,
+which needs no learning, and a plan learner rewarded only at a full battery would have to
+keep still by chance through minutes of charging.
 
 The geometry (tolerances, distances) is ``[asm]`` in the config.
 """

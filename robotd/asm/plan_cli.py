@@ -66,7 +66,9 @@ def plan_text(plan: ReactivePlan, *, title: str) -> str:
 
 
 def _quote(text: str) -> str:
-    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    """A dot string literal; a newline in ``text`` becomes dot's centred line break."""
+    escaped = text.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
+    return f'"{escaped}"'
 
 
 def plan_dot(plan: ReactivePlan, *, title: str) -> str:

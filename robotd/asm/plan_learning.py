@@ -17,17 +17,20 @@ Exploring is steps 1-5 of III.B:
 3. the pair is performed for a fixed period (``explore_period_s``), or until the situation
    changes or the pattern gives up (the brain times it);
 4. the reliabilities are updated by SPQL: the past filter is ``s``, the past pattern ``a``,
-   the current filter ``s'``, and the reward is 1 when ``s'`` is the task's goal;
+   the current filter ``s'``, and the reward is 1 when ``s'`` is the task's goal; a firing
+   that left the situation as it was goes to a terminal ``failed`` state instead;
 5. repeated until the task is done or the trial times out.
 
 Every performed pattern is such an experience, whether exploration or a DBM fired it, so the
 LTM keeps learning while the plan works.  After each update the LTM elements are
 consolidated into DBMs: a filter's most reliable pattern becomes a DBM once its reliability
-exceeds ``dbm_threshold``; a DBM whose pattern another one beats (above the threshold, by
-``REPLACE_MARGIN``) is replaced (one DBM per filter and task keeps the trees as small as
-Fig. 13(b), and lets a case (iii) exploration correct wrong knowledge).  A DBM's reliability
-and count follow the LTM once its pair has been tried (a designed DBM keeps its own until
-then).
+exceeds ``dbm_threshold`` and it has been tried ``min_count`` times (one lucky success is
+no knowledge); a DBM whose pattern another one beats (above the threshold, by
+``REPLACE_MARGIN``) is replaced, and one whose reliability fell below half the threshold
+after the task's goal was first reached is removed (one DBM per filter and task keeps the
+trees as small as Fig. 13(b), and lets a case (iii) exploration correct wrong knowledge).
+A DBM's reliability and count follow the LTM once its pair has been tried (a designed DBM
+keeps its own until then).
 Where a DBM hangs (:func:`arrange`): under the DBM whose pattern most often led to its filter
 (the LTM edge ``(pf0, pattern0) -> pf``), or just below the SBM when the task most often
 faced that filter on being selected (the SBM reported the failure there).
@@ -43,6 +46,8 @@ from robotd.asm.motivation import DBM, SBM
 from robotd.learn.base import TabularLearner
 
 FAILURES = ("no_dbm", "no_match", "repeated")
+#: the plan learner's terminal state of a firing that changed nothing (see ``observe``)
+FAILED = "failed"
 #: how much more reliable another pattern must be to replace a filter's DBM: patterns that
 #: work alike (two that keep still on the dock) must not swap places at every update
 REPLACE_MARGIN = 0.05
@@ -124,9 +129,18 @@ class PlanLearner:
 
     def observe(self, sbm: SBM, past_pf: str, pattern: str, current_pf: str,
                 done: bool) -> None:
-        """Step 4: one SPQL update, then grow (or prune) the DBMs of ``sbm``."""
-        self.learner.update(past_pf, self._index[pattern], 1.0 if done else 0.0, current_pf,
-                            done)
+        """Step 4: one SPQL update, then grow (or prune) the DBMs of ``sbm``.
+
+        A firing that ended on its own and left the situation as it was (it gave up, ran its
+        period, or reached its own end to no effect) is a failed one: the transition goes to
+        the terminal, unrewarded :data:`FAILED` rather than back to ``past_pf``, whose value
+        would otherwise keep the failing pattern's own value up (``gamma max Q(s, .)``).
+        """
+        action = self._index[pattern]
+        if current_pf == past_pf:
+            self.learner.update(past_pf, action, 0.0, FAILED, True)
+        else:
+            self.learner.update(past_pf, action, 1.0 if done else 0.0, current_pf, done)
         self.changes += 1
         self.consolidate(sbm)
 
@@ -140,6 +154,8 @@ class PlanLearner:
         allowed = self._allowed(sbm)
         if not allowed:
             return False
+        # Values mean something once the goal has been reached: before, every one is ~0.
+        informed = sbm.goal in getattr(self.learner, "goals", ())
         for pf in sbm.situations:
             values = self.learner.q_values(pf)
             visits = self.learner.visits(pf)
@@ -152,9 +168,12 @@ class PlanLearner:
                     continue  # no evidence yet (a designed DBM, an unknown pattern): keep it
                 node.reliability = values[index]
                 node.count = visits[index]
-                if (index != best and values[best] > self.dbm_threshold
-                        and values[best] > node.reliability + REPLACE_MARGIN):
-                    remove(sbm, node)  # a better pattern for this filter replaces it
+                replaced = (index != best and values[best] > self.dbm_threshold
+                            and values[best] > node.reliability + REPLACE_MARGIN)
+                failed = (informed and visits[index] >= self.min_count
+                          and node.reliability < self.dbm_threshold / 2)
+                if replaced or failed:
+                    remove(sbm, node)  # a better pattern replaces it, or it proved wrong
                     changed = True
             if (values[best] > self.dbm_threshold and visits[best] >= self.min_count
                     and sbm.find(pf, self.patterns[best]) is None):

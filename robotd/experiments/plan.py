@@ -37,7 +37,7 @@ from robotd.asm.brain import AsmBrain
 from robotd.asm.plan_cli import trees_text
 from robotd.asm.plans import CHARGED
 from robotd.config import Config, load_config, with_overrides
-from robotd.errors import UsageError
+from robotd.errors import HalError, UsageError
 from robotd.experiments.episodes import SimRunner
 from robotd.experiments.progress import Progress
 from robotd.hal.bundle import Outcome
@@ -47,6 +47,9 @@ DRAIN = 10.0  # the simulator's battery time-lapse factor
 ROBOT_POSE = (0.30, 0.40, 90.0)  # x_m, y_m, heading_deg: south-west, facing north
 BOX_POSE = (1.00, 1.05, 0.0)  # the middle of the playground, 0.8 m south of the goal
 TRIAL_TIMEOUT_S = 1800.0  # a trial's time limit (simulated)
+PLAYGROUND_M = 2.0  # the simulator's playground (docs/simulator.md)
+GOAL_X_M = (0.75, 1.25)  # the goal's span along the north wall
+WALL_MARGIN_M = 0.16  # a box centre this near a wall touches it (half its side, and some)
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,7 @@ class TrialResult:
     task_switches: int
     duration_s: float
     dbms: int
+    box_put_back: int = 0
     activations: dict[str, int] = field(default_factory=dict)
     tasks: list[str] = field(default_factory=list)
 
@@ -100,6 +104,7 @@ class TrialResult:
                 "action_patterns": self.action_patterns, "explorations": self.explorations,
                 "failures": dict(self.failures), "task_switches": self.task_switches,
                 "duration_s": round(self.duration_s, 1), "dbms": self.dbms,
+                "box_put_back": self.box_put_back,
                 "activations": dict(self.activations), "tasks": list(self.tasks)}
 
 
@@ -109,12 +114,43 @@ def experiment_config(config: Config, seed: int) -> Config:
                           run={"seed": seed})
 
 
+def box_stuck(truth: dict[str, Any]) -> bool:
+    """Whether the box lies against the west, north or east wall outside the goal.
+
+    No action pattern can get a box off a wall (the robot only pushes), so an experimenter
+    puts it back (:func:`run_trial`); the south side is open (a box there escapes).
+    """
+    x_m, y_m = float(truth["box"]["x_m"]), float(truth["box"]["y_m"])
+    in_goal_span = GOAL_X_M[0] <= x_m <= GOAL_X_M[1]
+    return (x_m < WALL_MARGIN_M or x_m > PLAYGROUND_M - WALL_MARGIN_M
+            or (y_m > PLAYGROUND_M - WALL_MARGIN_M and not in_goal_span))
+
+
+def _put_box_back(runner: SimRunner, scenario: Scenario) -> bool:
+    """Put a stuck box back at its start, the robot and the battery as they are."""
+    arena = runner.hal.arena
+    assert arena is not None
+    truth = arena.ground_truth()
+    if not box_stuck(truth):
+        return False
+    robot = truth["robot"]
+    pose = (float(robot["x_m"]), float(robot["y_m"]), float(robot["heading_deg"]))
+    try:
+        arena.reset(options={"robot_pose": pose, "box_pose": scenario.box_pose,
+                             "battery": "keep"})
+    except HalError:
+        return False  # the robot stands where the box goes: next time
+    return True
+
+
 def run_trial(runner: SimRunner, brain: AsmBrain, trial: int, scenario: Scenario
               ) -> TrialResult:
     """One trial, until both tasks are satisfied, an escape, or the time limit.
 
     Unlike :meth:`SimRunner.episode` a trial does not end when the box enters the goal: the
-    arena's verdict latches, and the charging task may still be to do.
+    arena's verdict latches, and the charging task may still be to do.  Once a simulated
+    second the experimenter looks: a box stuck against a wall is put back (``box_put_back``
+    counts it; the robot is not told, and goes on as it was).
     """
     assert runner.pipeline is not None and runner.hal.arena is not None
     pipeline, arena, clock = runner.pipeline, runner.hal.arena, runner.clock
@@ -129,8 +165,13 @@ def run_trial(runner: SimRunner, brain: AsmBrain, trial: int, scenario: Scenario
     box_done = charged = False
     outcome: Outcome | None = None
     tasks: list[str] = []
+    put_back = ticks = 0
+    look_every = max(1, round(1.0 / period_s))
     while True:
         now_s = clock.monotonic()
+        ticks += 1
+        if not box_done and ticks % look_every == 0 and _put_box_back(runner, scenario):
+            put_back += 1
         sensed = pipeline.sense_and_decide(now_s)
         if brain.task is not None and (not tasks or tasks[-1] != brain.task.name):
             tasks.append(brain.task.name)
@@ -156,7 +197,8 @@ def run_trial(runner: SimRunner, brain: AsmBrain, trial: int, scenario: Scenario
         explorations=learner.explorations - explored,
         failures={k: now[k] - failures[k] for k in now},
         task_switches=max(0, len(tasks) - 1), duration_s=clock.monotonic() - start_s,
-        dbms=brain.plan.dbm_count(), activations=dict(layer.activations), tasks=tasks)
+        dbms=brain.plan.dbm_count(), box_put_back=put_back,
+        activations=dict(layer.activations), tasks=tasks)
 
 
 def run_seed(config: Config, *, trials: int, seed: int,

@@ -1,0 +1,166 @@
+"""Reactive plan learning (III.B): failures, exploration, SPQL updates and where DBMs grow."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import pytest
+
+from robotd.asm.motivation import DBM, SBM, ReactivePlan
+from robotd.asm.plan_learning import PlanLearner, arrange, remove
+from robotd.learn import SPQL
+
+PATTERNS = ("p0", "p1", "p2", "p3")
+#: the scripted world: (situation, pattern) -> next situation; anything else stays put
+WORLD = {("a", "p1"): "b", ("b", "p2"): "c", ("c", "p3"): "g"}
+
+
+def make(seed: int = 0, *, epsilon: float = 0.1, min_count: int = 2,
+         repertoire: tuple[str, ...] = ()) -> tuple[PlanLearner, SBM, ReactivePlan]:
+    learner = SPQL(len(PATTERNS), alpha=0.5, gamma=0.8, epsilon=epsilon, seed=seed,
+                   q_init=0.01)
+    plan_learner = PlanLearner(learner, PATTERNS, seed=seed, dbm_threshold=0.3,
+                               repeat_limit=3, epsilon=epsilon, min_count=min_count)
+    sbm = SBM("task", {"d": 1.0}, {}, ("a", "b", "c"), "g", repertoire=repertoire)
+    return plan_learner, sbm, ReactivePlan([sbm])
+
+
+def trial(plan_learner: PlanLearner, sbm: SBM, plan: ReactivePlan, *,
+          world: dict[tuple[str, str], str] = WORLD, start: str = "a",
+          limit: int = 200) -> int:
+    """Run the plan from ``start`` to the goal as the brain does; the patterns fired."""
+    situation = start
+    plan_learner.enter(sbm, situation)
+    repeats: Counter[tuple[str, str]] = Counter()
+    last_no_progress: tuple[str, str] | None = None
+    fired = 0
+    while situation != sbm.goal and fired < limit:
+        selection = plan.evaluate({"d": 1.0}, {situation: 1.0}, {situation})
+        dbm = selection.dbm
+        key = (dbm.pf, dbm.pattern) if dbm else ("", "")
+        failure = plan_learner.failure(sbm, dbm, repeats[key])
+        if dbm is not None and failure is None:
+            pf, pattern = dbm.pf, dbm.pattern
+            repeats[key] += 1
+        else:
+            avoid = set()
+            if failure == "repeated" and dbm is not None:
+                avoid.add(dbm.pattern)
+                repeats[key] = 0
+            if last_no_progress and last_no_progress[0] == situation:
+                avoid.add(last_no_progress[1])
+            pf, pattern = plan_learner.explore(sbm, [situation], avoid=avoid)
+        fired += 1
+        after = world.get((situation, pattern), situation)
+        plan_learner.observe(sbm, pf, pattern, after, after == sbm.goal)
+        last_no_progress = (pf, pattern) if after == pf else None
+        situation = after
+    return fired
+
+
+def links(sbm: SBM) -> list[tuple[int, str, str, str | None]]:
+    return [(depth, n.pf, n.pattern, p.pf if p else None) for depth, n, p in sbm.all_dbms()]
+
+
+def test_the_three_failure_cases() -> None:
+    plan_learner, sbm, _ = make()
+    assert plan_learner.failure(sbm, None, 0) == "no_dbm"  # (i)
+    dbm = DBM("a", "p1")
+    sbm.dbms = [dbm]
+    assert plan_learner.failure(sbm, None, 0) == "no_match"  # (ii)
+    assert plan_learner.failure(sbm, dbm, 2) is None
+    assert plan_learner.failure(sbm, dbm, 3) == "repeated"  # (iii): repeat_limit = 3
+
+
+def test_learning_a_chain_cuts_the_patterns_fired_to_the_shortest_sequence() -> None:
+    plan_learner, sbm, plan = make()
+    counts = [trial(plan_learner, sbm, plan) for _ in range(6)]
+    assert counts[0] > 3
+    assert counts[-1] == 3  # a -> p1 -> b -> p2 -> c -> p3 -> g
+    assert counts[0] >= 2 * counts[-1]
+    # The DBMs form the sequence, each under the one whose pattern led to its filter.
+    assert links(sbm) == [(0, "a", "p1", None), (1, "b", "p2", "a"), (2, "c", "p3", "b")]
+    reliabilities = [n.reliability for _, n, _ in sbm.all_dbms()]
+    assert reliabilities == sorted(reliabilities)  # nearer the goal, more reliable
+    assert all(r > plan_learner.dbm_threshold for r in reliabilities)
+
+
+def test_a_filter_the_task_starts_in_hangs_just_below_the_sbm() -> None:
+    plan_learner, sbm, plan = make(seed=3)
+    for start in ("a", "b", "b", "b", "a", "b", "b", "b"):
+        trial(plan_learner, sbm, plan, start=start)
+    # The task was entered at b more often than p1 ever led there from a.
+    top = [(n.pf, n.pattern) for n in sbm.dbms]
+    assert ("b", "p2") in top
+
+
+def test_a_dbm_needs_evidence_and_reliability() -> None:
+    plan_learner, sbm, _ = make(min_count=2)
+    plan_learner.observe(sbm, "c", "p3", "g", True)
+    assert sbm.dbms == []  # one success may be luck
+    plan_learner.observe(sbm, "c", "p3", "g", True)
+    assert [(n.pf, n.pattern) for n in sbm.dbms] == [("c", "p3")]
+    plan_learner.observe(sbm, "b", "p0", "b", False)
+    plan_learner.observe(sbm, "b", "p0", "b", False)
+    assert sbm.find("b", "p0") is None  # tried, but it leads nowhere
+
+
+def test_a_better_pattern_replaces_a_filter_dbm_and_a_designed_one_waits_for_evidence() -> None:
+    plan_learner, sbm, _ = make(min_count=1)
+    designed = DBM("b", "p0", reliability=1.0)
+    sbm.dbms = [designed]
+    plan_learner.observe(sbm, "c", "p3", "g", True)
+    assert designed.reliability == 1.0  # (b, p0) not tried yet: kept as designed
+    world = {("b", "p0"): "b", ("b", "p2"): "c", ("c", "p3"): "g"}
+    for _ in range(3):
+        for pattern in ("p0", "p2"):
+            after = world[("b", pattern)]
+            plan_learner.observe(sbm, "b", pattern, after, False)
+        plan_learner.observe(sbm, "c", "p3", "g", True)
+    assert sbm.find("b", "p0") is None
+    assert sbm.find("b", "p2") is not None
+
+
+def test_explore_picks_the_most_reliable_least_tried_allowed_pattern() -> None:
+    plan_learner, sbm, _ = make(epsilon=0.0, repertoire=("p1", "p2", "p3"))
+    seen = {plan_learner.explore(sbm, ["a"])[1] for _ in range(30)}
+    assert seen <= {"p1", "p2", "p3"}  # the repertoire only
+    plan_learner.observe(sbm, "a", "p2", "a", False)
+    picks = Counter(plan_learner.explore(sbm, ["a"])[1] for _ in range(40))
+    assert picks["p2"] == 0  # tried and no better: the untried come first
+    assert plan_learner.explore(sbm, ["a"], avoid={"p1", "p3"})[1] == "p2"
+    # Avoiding everything falls back to the repertoire rather than to nothing.
+    assert plan_learner.explore(sbm, ["a"], avoid=set(PATTERNS))[1] in ("p1", "p2", "p3")
+    for _ in range(3):
+        plan_learner.observe(sbm, "b", "p2", "c", False)
+        plan_learner.observe(sbm, "c", "p3", "g", True)
+    assert plan_learner.explore(sbm, ["b"])[1] == "p2"  # the reliable one, greedily
+    with pytest.raises(ValueError):
+        plan_learner.explore(sbm, [])
+    assert plan_learner.explorations == 30 + 40 + 3
+
+
+def test_epsilon_explores_the_whole_repertoire() -> None:
+    plan_learner, sbm, _ = make(epsilon=1.0)
+    for _ in range(3):
+        plan_learner.observe(sbm, "c", "p3", "g", True)
+    picks = Counter(plan_learner.explore(sbm, ["c"])[1] for _ in range(200))
+    assert set(picks) == set(PATTERNS)
+
+
+def test_arrange_grows_from_the_sbm_and_never_makes_a_cycle() -> None:
+    a, b, c = DBM("a", "x"), DBM("b", "y"), DBM("c", "z")
+    sbm = SBM("s", {}, {}, ("a", "b", "c"), "g", dbms=[c, b, a])
+    counts = {(None, "a"): 5, ("a", "b"): 4, ("b", "c"): 4, ("c", "a"): 9, ("c", "b"): 1}
+
+    def link(_: SBM, parent: DBM | None, child: DBM) -> int:
+        return counts.get((parent.pf if parent else None, child.pf), 0)
+
+    arrange(sbm, link)
+    assert links(sbm) == [(0, "a", "x", None), (1, "b", "y", "a"), (2, "c", "z", "b")]
+    remove(sbm, b)
+    assert links(sbm) == [(0, "a", "x", None), (1, "c", "z", "a")]
+    lone = DBM("d", "w")
+    sbm.dbms.append(lone)
+    arrange(sbm, link)
+    assert (0, "d", "w", None) in links(sbm)  # nothing led there: under the SBM

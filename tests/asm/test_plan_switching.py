@@ -1,0 +1,76 @@
+"""Task switching through the whole brain as the battery runs down and is charged up again.
+
+The charging SBM must win when the battery is low and box pushing when it is high, and the
+mutual inhibition of Eq. 1 must keep the choice from flickering while the reading jumps by the
+load's sag (the simulator's pack reads up to 0.1 lower while both wheels drive).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from robotd.asm.brain import AsmBrain
+from robotd.asm.types import Observation
+from robotd.config import Config, with_overrides
+
+from asm_helpers import obj
+
+SAG = 0.06  # the reading's swing between standing and driving
+
+
+def observation(now_s: float, battery: float, *, charging: bool = False) -> Observation:
+    states = {"box": obj("box", 20.0, 0.8), "goal": obj("goal", 35.0, 1.6),
+              "charger": obj("charger", None)}
+    return Observation(now_s, states, {k: s.bearing_deg for k, s in states.items()},
+                       frozenset(("box", "goal")), battery, charging, 0.0, -20.0,
+                       {"box_in_goal": False})
+
+
+def sweep(brain: AsmBrain, *, dock_on_the_way_up: bool = False
+          ) -> list[tuple[float, str]]:
+    """Down from full to 0.1 and back, sagging like a loaded pack; (charge, task) switches."""
+    true_levels = [1.0 - i * 0.002 for i in range(451)] + [0.1 + i * 0.002 for i in range(451)]
+    switches: list[tuple[float, str]] = []
+    task = None
+    for tick, level in enumerate(true_levels):
+        up = tick > 450
+        charging = dock_on_the_way_up and up
+        # The load comes and goes with the primitives: a square wave of the sag.
+        reading = level - SAG * (0.5 + 0.5 * math.copysign(1.0, math.sin(tick * 0.7)))
+        if charging:
+            reading = level + 0.1375  # the charging current lifts the terminal voltage
+        brain.step(observation(tick * 0.1, min(reading, 1.0), charging=charging))
+        assert brain.task is not None
+        if brain.task.name != task:
+            switches.append((round(level, 3), brain.task.name))
+            task = brain.task.name
+    return switches
+
+
+def brain_for(plan: str, **asm: object) -> AsmBrain:
+    config = with_overrides(Config(), learn={"learner": "hand"}, asm={"plan": plan, **asm})
+    return AsmBrain(config, mode="run", seed=1)
+
+
+@pytest.mark.parametrize("plan", ["innate", "designed"])
+def test_charging_wins_when_low_box_pushing_when_high_without_oscillating(plan: str) -> None:
+    switches = sweep(brain_for(plan))
+    assert [task for _, task in switches] == ["box-pushing", "battery-charging", "box-pushing"]
+    down, up = switches[1][0], switches[2][0]
+    assert 0.3 < down < 0.65  # takes over when the battery runs low ...
+    assert up > down + 3 * SAG  # ... and lets go only well above: hysteresis wider than sag
+
+
+def test_on_the_dock_charging_holds_until_charged() -> None:
+    switches = sweep(brain_for("innate"), dock_on_the_way_up=True)
+    assert [task for _, task in switches] == ["box-pushing", "battery-charging", "box-pushing"]
+    charged = Config().asm.charged_fraction
+    assert switches[2][0] + 0.1375 >= charged - 0.005  # let go when the reading is "charged"
+
+
+def test_weak_inhibition_flickers_with_the_sag() -> None:
+    # The same sweep with I < 1: one switching point, crossed back and forth by the sag.
+    switches = sweep(brain_for("innate", inhibition_gain=0.5))
+    assert len(switches) > 5
