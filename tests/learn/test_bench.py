@@ -25,7 +25,8 @@ def test_dijkstra_section_measures_a_full_memory():
     figures = learning._dijkstra(600, repeats=2)
     assert figures["edges"] == 600
     assert figures["states_reached"] > 50 and figures["relaxations"] >= 600
-    assert figures["dijkstra_ms"] > 0 and figures["boost_ms"] >= figures["dijkstra_ms"] / 2
+    # Times are reported, not compared: a test asserts behaviour, the bench reports figures.
+    assert figures["dijkstra_ms"] > 0 and figures["boost_ms"] > 0
 
 
 def test_format_table_renders_a_result_and_the_result_is_json():

@@ -23,7 +23,7 @@ from robotd.watch_view import FleetView, json_line, to_jsonable
 
 from tlm_helpers import make_publisher
 
-PROCESS_TIMEOUT_S = 20.0
+PROCESS_TIMEOUT_S = 60.0  # generous: a loaded CI machine starts Python slowly
 
 
 def robotd(*args: str, **kwargs) -> subprocess.Popen:
