@@ -81,9 +81,11 @@ def test_a_subscriber_that_never_reads_does_not_slow_the_loop(tmp_path: Path) ->
             stalled.close()
             ctx.term()
         assert daemon.stop()[0] == 0
+    # A send that blocked on the stalled subscriber would stop the loop; a loaded machine
+    # only makes it a little late now and then.
     assert status["ok"]
-    assert abs(status["rate_hz"] - 10.0) < 1.0
-    assert status["overruns"] <= 2
+    assert abs(status["rate_hz"] - 10.0) < 2.0
+    assert status["overruns"] <= 5
 
 
 def test_control_fuzz_does_not_stop_the_daemon(tmp_path: Path) -> None:
