@@ -165,6 +165,7 @@ def measure(ticks: int, blocks: int, *, seed: int = 1, pace_s: float = 0.0,
             bare_s: list[float] = []
             tick_of_bare: list[int] = []
             episodes_before = daemon.episode
+            last_seq = -1
             stats = DualTickStats(ticks)
             for i in range(WARMUP_TICKS + ticks):
                 if i == WARMUP_TICKS:
@@ -184,18 +185,22 @@ def measure(ticks: int, blocks: int, *, seed: int = 1, pace_s: float = 0.0,
                 if measured:
                     sim_s.append(time.perf_counter() - started)
                     sim_cpu_s.append(time.thread_time() - started_cpu)
+                # The kernels only where the tick's vision has a new frame to work on.
+                image = None
+                if frame is not None and frame.seq != last_seq:
+                    image, last_seq = frame.image, frame.seq
                 kernels_first = i % 2 == 0
                 took = 0.0
-                if frame is not None and kernels_first:
+                if image is not None and kernels_first:
                     started = time.perf_counter()
-                    bare(frame.image)
+                    bare(image)
                     took = time.perf_counter() - started
                 daemon.tick()
-                if frame is not None and not kernels_first:
+                if image is not None and not kernels_first:
                     started = time.perf_counter()
-                    bare(frame.image)
+                    bare(image)
                     took = time.perf_counter() - started
-                if measured and frame is not None:
+                if measured and image is not None:
                     bare_s.append(took)
                     tick_of_bare.append(i - WARMUP_TICKS)
                 if progress is not None and measured and i % 100 == 0:
