@@ -469,6 +469,10 @@ class AsmConfig:
     plan_alpha: float = 0.5  # the plan learner's step size (few, long firings to learn from)
     plan_gamma: float = 0.8  # its discount per firing (a firing that loops must cost)
     plan_repertoire: Literal["task", "all"] = "task"  # patterns an SBM's DBMs may fire
+    # step 1's filters: "situation", the task's own released situation filter (one: they
+    # are mutually exclusive), or "released", any released filter of any task, the paper's
+    # literal "randomly selected among all PFs that have a value above the threshold"
+    plan_explore_pfs: Literal["situation", "released"] = "situation"
 
     def __post_init__(self) -> None:
         for name, actions in self.pattern_actions.items():

@@ -27,7 +27,7 @@ from robotd.asm.pattern import LearnedPattern
 from robotd.asm.pbig import CHARGE_PATTERNS, LEARNED_PBIG, PBIG_PATTERNS, build_patterns
 from robotd.asm.percept import Percept
 from robotd.asm.plan_learning import PlanLearner
-from robotd.asm.plans import build_plan
+from robotd.asm.plans import CHARGED, build_plan
 from robotd.asm.primitives import PrimitiveSet
 from robotd.asm.types import MotorCommand, Observation
 from robotd.config import Config
@@ -216,8 +216,18 @@ class AsmBrain:
         if self._no_progress is not None and self._no_progress[0] == situation:
             avoid.add(self._no_progress[1])
         avoid.update(n for n in self.plan_learner.patterns if self._done_already(n, percept))
-        pf, pattern = self.plan_learner.explore(task, [situation], avoid=avoid)
+        pf, pattern = self.plan_learner.explore(task, self._explore_pfs(task, situation,
+                                                                          released),
+                                                avoid=avoid)
         self._fire(percept, pattern, pf, None, task)
+
+    def _explore_pfs(self, task: SBM, situation: str, released: frozenset[str]
+                     ) -> list[str]:
+        """Step 1's candidates: the task's situation, or every released non-goal filter."""
+        if self.config.asm.plan_explore_pfs == "situation":
+            return [situation]
+        goals = {sbm.goal for sbm in self.plan.sbms}
+        return sorted(n for n in released if n not in goals and n != CHARGED) or [situation]
 
     def _done_already(self, pattern: str, percept: Percept) -> bool:
         """Whether a pattern is in its reward state already (firing it would do nothing)."""

@@ -164,3 +164,19 @@ def test_arrange_grows_from_the_sbm_and_never_makes_a_cycle() -> None:
     sbm.dbms.append(lone)
     arrange(sbm, link)
     assert (0, "d", "w", None) in links(sbm)  # nothing led there: under the SBM
+
+
+@pytest.mark.parametrize(("setting", "expected"), [
+    ("situation", ["box_seen"]),
+    # the paper's literal step 1: any released filter, but never a task's goal
+    ("released", ["box_seen", "charger_seen"]),
+])
+def test_step_one_draws_from_the_configured_filters(setting: str, expected: list[str]) -> None:
+    from robotd.asm.brain import AsmBrain
+    from robotd.config import Config, with_overrides
+
+    config = with_overrides(Config(), asm={"plan": "innate", "plan_explore_pfs": setting})
+    brain = AsmBrain(config, mode="learn", seed=0)
+    push = brain.plan.sbm("box-pushing")
+    released = frozenset({"box_seen", "charger_seen", "charged", "docked"})
+    assert brain._explore_pfs(push, "box_seen", released) == expected
