@@ -32,7 +32,7 @@ import struct
 import zlib
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, BinaryIO
 
 import msgpack
 
@@ -367,14 +367,31 @@ def read_bytes(path: str | os.PathLike[str]) -> bytes:
             if size > MAX_FILE_BYTES:
                 raise CorruptTableError(f"{os.fspath(path)}: {size} bytes, larger than any "
                                         f"tables file (limit {MAX_FILE_BYTES})")
-            data = stream.read(MAX_FILE_BYTES + 1)
+            # read(n) allocates n bytes before reading: ask for the size fstat gave (+1 to
+            # see growth), never for the limit (256 MiB on every load and save).
+            data = stream.read(size + 1)
+            if len(data) > size:  # it grew since fstat: read the rest, in bounded chunks
+                data = _read_rest(stream, data, path)
     except IsADirectoryError:
         raise TableError(f"{os.fspath(path)}: is a directory, not a tables file") from None
     except OSError as exc:
         raise TableError(f"{os.fspath(path)}: cannot read: {exc.strerror or exc}") from None
-    if len(data) > MAX_FILE_BYTES:  # it grew while we read it
-        raise CorruptTableError(f"{os.fspath(path)}: larger than any tables file")
     return data
+
+
+_GROWTH_CHUNK_BYTES = 1024 * 1024
+
+
+def _read_rest(stream: BinaryIO, head: bytes, path: str | os.PathLike[str]) -> bytes:
+    """``head`` and the rest of ``stream``, refused as soon as it passes the size limit."""
+    parts, total = [head], len(head)
+    while total <= MAX_FILE_BYTES:
+        chunk = stream.read(min(_GROWTH_CHUNK_BYTES, MAX_FILE_BYTES + 1 - total))
+        if not chunk:
+            return b"".join(parts)
+        parts.append(chunk)
+        total += len(chunk)
+    raise CorruptTableError(f"{os.fspath(path)}: larger than any tables file")
 
 
 def read_file(path: str | os.PathLike[str], migrations: Migrations = MIGRATIONS) -> TableFile:

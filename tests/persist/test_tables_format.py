@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import random
+import stat
 import struct
+import tracemalloc
 import zlib
 from pathlib import Path
 from typing import Any
@@ -11,6 +14,7 @@ from typing import Any
 import msgpack
 import pytest
 
+import robotd.persist.format as fmt
 from robotd.errors import TableError
 from robotd.persist import (
     MAGIC,
@@ -23,7 +27,7 @@ from robotd.persist import (
     read_file,
     signature_digest,
 )
-from robotd.persist.format import _HEADER, HEADER_BYTES, MAX_FILE_BYTES
+from robotd.persist.format import _HEADER, HEADER_BYTES, MAX_FILE_BYTES, read_bytes
 from robotd.persist.migrations import Document
 
 from .tables_helpers import SIGNATURE, learner_of, make_tables, plain, rewrite_header
@@ -252,6 +256,66 @@ def test_read_file_names_the_path(tmp_path: Path) -> None:
         read_file(tmp_path / "missing.rbt")
     with pytest.raises(TableError, match="is a directory"):
         read_file(tmp_path)
+
+
+def test_reading_a_small_file_allocates_about_its_size(tmp_path: Path) -> None:
+    # read(n) allocates n bytes up front: asking for the 256 MiB limit would reserve it on
+    # every load and save (MemoryError on a 256 MB robot under heuristic overcommit).
+    path = tmp_path / "tables.rbt"
+    data = _encode()
+    path.write_bytes(data)
+    tracemalloc.start()
+    try:
+        assert read_bytes(path) == data
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 1024 * 1024, peak
+
+
+def test_a_file_larger_than_the_limit_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "huge.rbt"
+    with open(path, "wb") as stream:  # sparse: no disk space, no memory
+        stream.truncate(MAX_FILE_BYTES + 1)
+    with pytest.raises(CorruptTableError,
+                       match=f"^{path}: {MAX_FILE_BYTES + 1} bytes, larger than any tables "
+                             rf"file \(limit {MAX_FILE_BYTES}\)"):
+        read_bytes(path)
+
+
+def _fstat_reporting(size: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``os.fstat`` as if the file were ``size`` bytes when opened (it grows while read)."""
+    real_fstat = os.fstat
+
+    def fstat(fd: int) -> os.stat_result:
+        result = list(real_fstat(fd))
+        result[stat.ST_SIZE] = size
+        return os.stat_result(result)
+
+    monkeypatch.setattr(os, "fstat", fstat)
+
+
+def test_a_file_that_grows_while_read_is_read_whole(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    path = tmp_path / "tables.rbt"
+    data = _encode() * 40  # several growth chunks' worth, with the chunk made small
+    path.write_bytes(data)
+    monkeypatch.setattr(fmt, "_GROWTH_CHUNK_BYTES", 1000)
+    _fstat_reporting(10, monkeypatch)
+    assert read_bytes(path) == data
+
+
+def test_a_file_that_grows_past_the_limit_while_read_is_refused(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = tmp_path / "tables.rbt"
+    path.write_bytes(b"x" * 5000)
+    monkeypatch.setattr(fmt, "MAX_FILE_BYTES", 4096)
+    monkeypatch.setattr(fmt, "_GROWTH_CHUNK_BYTES", 1000)
+    _fstat_reporting(100, monkeypatch)
+    with pytest.raises(CorruptTableError, match=f"^{path}: larger than any tables file$"):
+        read_bytes(path)
+    path.write_bytes(b"x" * 4096)  # exactly the limit is still a file
+    assert read_bytes(path) == b"x" * 4096
 
 
 # --- migrations -------------------------------------------------------------------------------
