@@ -233,6 +233,9 @@ class Autosaver:
                 self._pending = None
                 self._busy = True
             self._write(snapshot, futures)
+            # Otherwise the locals keep the last snapshot (a second copy of every table)
+            # alive while this thread waits for the next save, possibly for good.
+            del snapshot, futures
 
     def _write(self, snapshot: TableSet, futures: list[Future[SaveResult]]) -> None:
         result: SaveResult | None = None

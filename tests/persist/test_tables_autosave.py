@@ -4,6 +4,8 @@ futures, failures and retries, events on the caller's thread, close."""
 from __future__ import annotations
 
 import threading
+import time
+import weakref
 from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
@@ -257,6 +259,39 @@ def test_with_a_real_store(tmp_path: Path, clock: SimClock) -> None:
         saver.mark_dirty()
         saver.close(lambda: make_tables(5))
     assert loaded(store.load()).header.generation == 2
+
+
+def _freed(ref: weakref.ref[TableSet], timeout_s: float = 5.0) -> bool:
+    # The future resolves inside the writer's _write, just before its caller drops the
+    # snapshot: give the thread a moment to get there.
+    deadline = time.monotonic() + timeout_s
+    while ref() is not None:
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+def test_the_writer_keeps_no_snapshot_once_it_is_written(clock: SimClock) -> None:
+    store = FakeStore()
+    refs: list[weakref.ref[TableSet]] = []
+
+    def snapshot() -> TableSet:
+        tables = snap("snap")()
+        refs.append(weakref.ref(tables))
+        return tables
+
+    with _saver(store, clock) as saver:
+        saver.save_now(snapshot).result(5)
+        assert saver.flush(5)
+        # A copy of every table held until the next save (the writer thread's locals) would
+        # double the tables' memory between saves.
+        assert _freed(refs[0])
+        assert _writer_threads()  # still running, waiting for the next save
+        saver.mark_dirty()
+        saver.save_now(snapshot).result(5)
+        assert _freed(refs[1])
+    assert store.saved == ["snap", "snap"]
 
 
 def test_invalid_timing_is_refused(clock: SimClock) -> None:
