@@ -252,14 +252,36 @@ class Renderer:
 
     def _fill_bank(self, seed: int, sigma: float) -> None:
         size = int(self._frame_bytes * (1.0 + self.params.bank_slack)) + 1
-        noise = np.rint(np.random.default_rng(seed).normal(0.0, sigma, size))
-        np.clip(noise, -255, 255, out=noise)
         if self._bank_pos.size != size:
             self._bank_pos = np.empty(size, np.uint8)
             self._bank_neg = np.empty(size, np.uint8)
-        np.copyto(self._bank_pos, np.maximum(noise, 0.0), casting="unsafe")
-        np.copyto(self._bank_neg, np.maximum(-noise, 0.0), casting="unsafe")
+        fill_noise_banks(self._bank_pos, self._bank_neg, np.random.default_rng(seed), sigma)
         self._bank_seed = seed
+
+
+BANK_CHUNK = 32768  # values per step of fill_noise_banks: 256 KB of float64 temporaries
+
+
+def fill_noise_banks(pos: npt.NDArray[np.uint8], neg: npt.NDArray[np.uint8],
+                     rng: np.random.Generator, sigma: float) -> None:
+    """Fill ``pos`` and ``neg`` with the positive and negative parts of rounded N(0, sigma).
+
+    Drawn chunk by chunk: the whole bank in float64 (four arrays of ~2.8 MB at 320x240) was
+    6 MB on every simulated daemon's peak.  ``Generator.normal`` draws every value on its own
+    from the bit generator, so consecutive chunks give exactly the values one call gives (a
+    test compares them): the simulator stays deterministic per seed.
+    """
+    size = pos.size
+    scratch = np.empty(min(size, BANK_CHUNK), np.float64)
+    for start in range(0, size, BANK_CHUNK):
+        stop = min(start + BANK_CHUNK, size)
+        noise = rng.normal(0.0, sigma, stop - start)
+        np.rint(noise, out=noise)
+        np.clip(noise, -255, 255, out=noise)
+        part = scratch[: stop - start]
+        np.copyto(pos[start:stop], np.maximum(noise, 0.0, out=part), casting="unsafe")
+        np.negative(noise, out=noise)
+        np.copyto(neg[start:stop], np.maximum(noise, 0.0, out=part), casting="unsafe")
 
 
 def _lit(base: tuple[float, float, float], shade: float,

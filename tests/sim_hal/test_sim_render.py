@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import tracemalloc
 
 import cv2
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 
 from robotd.config import ColourConfig, VisionConfig
 from robotd.hal.camera_model import PinholeCamera
-from sim_hal.render import Renderer, RenderParams
+from sim_hal.render import BANK_CHUNK, Renderer, RenderParams, fill_noise_banks
 from sim_hal.world import World, WorldParams
 
 from sim_helpers import make_world, run
@@ -150,6 +151,47 @@ def test_noise_has_the_asked_level_and_lighting_changes_brightness() -> None:
         lit = World(WorldParams(lighting=1.0), seed=seed)
         levels.append(clean_renderer().render(lit.scene()).mean())
     assert max(levels) - min(levels) > 5.0
+
+
+def _banks_in_one_go(seed: int, sigma: float, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """The banks as the renderer drew them before the chunked fill: all float64 at once."""
+    noise = np.rint(np.random.default_rng(seed).normal(0.0, sigma, size))
+    np.clip(noise, -255, 255, out=noise)
+    return (np.maximum(noise, 0.0).astype(np.uint8), np.maximum(-noise, 0.0).astype(np.uint8))
+
+
+@pytest.mark.parametrize(("seed", "sigma"), [(0, 3.0), (12345, 4.0), (7, 150.0)])
+@pytest.mark.parametrize("size", [1, BANK_CHUNK - 1, 2 * BANK_CHUNK, 345601])
+def test_the_chunked_noise_bank_is_bit_identical_to_one_draw(seed: int, sigma: float,
+                                                             size: int) -> None:
+    # The simulator is deterministic per seed and tests depend on its frames: filling the
+    # bank chunk by chunk must not change a single value (sigma 150 exercises the clipping).
+    pos, neg = np.empty(size, np.uint8), np.empty(size, np.uint8)
+    fill_noise_banks(pos, neg, np.random.default_rng(seed), sigma)
+    want_pos, want_neg = _banks_in_one_go(seed, sigma, size)
+    assert np.array_equal(pos, want_pos) and np.array_equal(neg, want_neg)
+
+
+def test_the_renderer_fills_its_bank_as_one_draw_would() -> None:
+    renderer = Renderer(PinholeCamera(320, 240, 60.0), RenderParams(noise_sigma=4.0))
+    renderer.render(make_world().scene())
+    seed, size = renderer._bank_seed, renderer._bank_pos.size
+    assert seed is not None and size == 345601
+    want_pos, want_neg = _banks_in_one_go(seed, 4.0, size)
+    assert np.array_equal(renderer._bank_pos, want_pos)
+    assert np.array_equal(renderer._bank_neg, want_neg)
+
+
+def test_refilling_the_bank_needs_no_frame_sized_temporaries() -> None:
+    renderer = Renderer(PinholeCamera(320, 240, 60.0), RenderParams(noise_sigma=4.0))
+    renderer._fill_bank(1, 4.0)  # allocates the banks themselves
+    tracemalloc.start()
+    try:
+        renderer._fill_bank(2, 4.0)  # a new episode's seed: the banks are redrawn in place
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 1024 * 1024, peak  # one draw in float64 was ~11 MB at this size
 
 
 def test_render_alternates_two_buffers_and_checks_out() -> None:
