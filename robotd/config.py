@@ -17,7 +17,6 @@ mean.  ``docs/configuration.md`` lists every key.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import os
 import socket
@@ -704,6 +703,8 @@ def _from_mapping(cls: type[T], data: Mapping[str, Any], where: str, base: T | N
     names = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
     for key in data:
         if key not in names:
+            import difflib  # only for this error message: not on every start (~1 ms)
+
             close = difflib.get_close_matches(key, names, n=1)
             hint = f" (did you mean {close[0]}?)" if close else ""
             raise ConfigError(f"{_section(where)}: unknown key {key!r}{hint}")

@@ -28,10 +28,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-import numpy.typing as npt
 
 from robotd.hal.camera_model import PinholeCamera
 from sim_hal.collide import square_corners
@@ -44,7 +44,10 @@ _SCALE = float(1 << _SHIFT)
 _NEAR_M = 0.01
 _MASK64 = (1 << 64) - 1
 
-Image = npt.NDArray[np.uint8]
+if TYPE_CHECKING:  # annotations only: numpy.typing costs ~4 ms at start
+    import numpy.typing as npt
+
+    Image = npt.NDArray[np.uint8]
 
 
 @dataclass(frozen=True, slots=True)

@@ -25,8 +25,8 @@ DEAD = "tcp://127.0.0.1:9"  # the discard port: nothing answers, a subscriber ju
 # Runs robotd's main() (or imports the modules named) and records the watched modules loaded.
 _PROBE = textwrap.dedent("""
     import atexit, json, sys
-    out, mode, *args = sys.argv[1:]
-    watched = {watched!r}
+    out, watched, mode, *args = sys.argv[1:]
+    watched = set(watched.split(","))
     def record():
         loaded = sorted(m for m in sys.modules if m in watched)
         with open(out, "w") as f:
@@ -39,14 +39,16 @@ _PROBE = textwrap.dedent("""
     else:
         from robotd.cli import main
         sys.exit(main(args))
-""").format(watched=WATCHED)
+""")
 
 
-def _loaded(tmp_path: Path, env: dict[str, str], mode: str,
-            args: Sequence[str]) -> tuple[list[str], subprocess.CompletedProcess[str]]:
+def _loaded(tmp_path: Path, env: dict[str, str], mode: str, args: Sequence[str],
+            watched: Sequence[str] = WATCHED,
+            ) -> tuple[list[str], subprocess.CompletedProcess[str]]:
     out = tmp_path / "loaded.json"
     out.unlink(missing_ok=True)
-    result = subprocess.run([sys.executable, "-c", _PROBE, str(out), mode, *args],
+    result = subprocess.run([sys.executable, "-c", _PROBE, str(out), ",".join(watched), mode,
+                             *args],
                             capture_output=True, text=True, env=env, timeout=60, check=False)
     assert out.exists(), f"the probe did not finish: {result.stderr}"
     return json.loads(out.read_text()), result
@@ -148,3 +150,33 @@ def test_the_guard_itself_sees_a_heavy_import(tmp_path: Path,
     loaded, result = _loaded(tmp_path, subprocess_env, "modules", ["robotd.vision.extract"])
     assert result.returncode == 0, result.stderr
     assert {"cv2", "numpy", "robotd.vision"} <= set(loaded)
+
+
+# What the daemon's start does not need: type-annotation helpers, the key suggester of a
+# config error, the tables' transfer tools (docs/performance.md, start to READY=1).
+START_TRIMS = ("numpy.typing", "difflib", "robotd.persist.transfer", "robotd.persist.merge",
+               "robotd.persist.diff", "robotd.persist.summary")
+
+
+def test_the_daemon_starts_without_the_modules_only_tools_need(
+        tmp_path: Path, subprocess_env: dict[str, str]) -> None:
+    loaded, result = _loaded(
+        tmp_path, subprocess_env, "command",
+        ["run", "--hal", "sim://pbig", "--fast", "--ticks", "30", "--state-dir",
+         str(tmp_path / "state"), "--telemetry", "tcp://127.0.0.1:*", "--control",
+         "tcp://127.0.0.1:*", "--log-level", "warning"],
+        watched=(*START_TRIMS, "numpy", "robotd.persist.store"))
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "state" / "tables.rbt").exists()  # it did load and save tables
+    assert loaded == ["numpy", "robotd.persist.store"]
+
+
+def test_a_config_error_still_suggests_the_key(tmp_path: Path,
+                                               subprocess_env: dict[str, str]) -> None:
+    config = tmp_path / "robotd.toml"
+    config.write_text("[tick]\nrat_hz = 5\n")
+    loaded, result = _loaded(tmp_path, subprocess_env, "command",
+                             ["run", "--config", str(config)], watched=START_TRIMS)
+    assert result.returncode != 0
+    assert "unknown key 'rat_hz' (did you mean rate_hz?)" in result.stderr
+    assert loaded == ["difflib"]  # imported when needed (and the probe does see it)

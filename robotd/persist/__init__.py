@@ -12,10 +12,18 @@ the state and action spaces); it knows nothing of the learners themselves.  The 
     saver.close(snap); store.close()
 
 The file format is documented in docs/tables.md.  Nothing here imports numpy or OpenCV.
+
+The tools for moving and comparing tables (``import_tables``, ``merge_tables``,
+``diff_tables``...) are imported on first use: the daemon never needs them, and its start
+should not pay for them.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from robotd.persist.autosave import Autosaver, SnapshotFn
-from robotd.persist.diff import diff_tables
 from robotd.persist.errors import (
     CorruptTableError,
     IncompatibleTableError,
@@ -32,12 +40,40 @@ from robotd.persist.format import (
     read_file,
     read_header,
 )
-from robotd.persist.merge import MergeReport, merge_tables
 from robotd.persist.migrations import FORMAT_VERSION, MIGRATIONS, Migrations
 from robotd.persist.signature import check_signature, signature_differences, signature_digest
 from robotd.persist.store import EventFn, LoadResult, SaveResult, TableStore
-from robotd.persist.summary import file_summary
-from robotd.persist.transfer import export_tables, import_tables, write_tables_file
+
+if TYPE_CHECKING:
+    from robotd.persist.diff import diff_tables
+    from robotd.persist.merge import MergeReport, merge_tables
+    from robotd.persist.summary import file_summary
+    from robotd.persist.transfer import export_tables, import_tables, write_tables_file
+
+# name -> the submodule that defines it, imported by __getattr__ when the name is first used.
+_LAZY: dict[str, str] = {
+    "diff_tables": "robotd.persist.diff",
+    "MergeReport": "robotd.persist.merge",
+    "merge_tables": "robotd.persist.merge",
+    "file_summary": "robotd.persist.summary",
+    "export_tables": "robotd.persist.transfer",
+    "import_tables": "robotd.persist.transfer",
+    "write_tables_file": "robotd.persist.transfer",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # found directly from now on
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
 
 __all__ = [
     "FORMAT_VERSION",

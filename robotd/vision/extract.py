@@ -27,11 +27,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
 import cv2
 import numpy as np
-import numpy.typing as npt
 
 from robotd.config import ColourConfig, VisionConfig
 from robotd.errors import VisionInputError
@@ -39,6 +38,9 @@ from robotd.hal.camera_model import PinholeCamera
 from robotd.vision.detection import Detection
 from robotd.vision.geometry import HeadGeometry
 from robotd.vision.hsv_lut import LOOKUP_IS_FASTER, HsvRangeMasks
+
+if TYPE_CHECKING:  # annotations only: numpy.typing costs ~4 ms at start
+    import numpy.typing as npt
 
 # How many of the largest raw components are tried when opening shrinks the first below the
 # minimum area (a cloud of speckle that happened to touch): beyond three it is noise anyway.

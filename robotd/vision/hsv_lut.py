@@ -23,13 +23,16 @@ from __future__ import annotations
 import platform
 import struct
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-import numpy.typing as npt
 
-Bounds = tuple[npt.ArrayLike, npt.ArrayLike]  # inRange's (lower, upper), each (h, s, v)
-Image = npt.NDArray[np.uint8]
+if TYPE_CHECKING:  # annotations only: numpy.typing costs ~4 ms at start
+    import numpy.typing as npt
+
+    Bounds = tuple[npt.ArrayLike, npt.ArrayLike]  # inRange's (lower, upper), each (h, s, v)
+    Image = npt.NDArray[np.uint8]
 
 # 32-bit x86: the only OpenCV there is a distribution's (no PyPI wheel), built for i686
 # without SSE2; an i386 userland on an x86-64 kernel reports x86_64, hence the pointer size.

@@ -27,13 +27,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import numpy.typing as npt
 
 from robotd.config import FilterConfig
 
-FloatArray = npt.NDArray[np.float64]
+if TYPE_CHECKING:  # annotations only: numpy.typing costs ~4 ms at start
+    import numpy.typing as npt
+
+    FloatArray = npt.NDArray[np.float64]
 
 # Every update mixes this share of a uniform belief back in, so that no cell underflows to
 # zero (a belief must be able to recover from a wrong odometry step or a moved object).
