@@ -29,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import timeit
 from typing import Any
 
 import msgpack
@@ -152,6 +153,23 @@ def _per_message_us(context: zmq.Context[Any], repeats: int) -> dict[str, float]
     return result
 
 
+def packer_vs_fallback(repeats: int = 5) -> float:
+    """Our packer's time for a perception message over msgpack's pure-Python ``Packer``'s."""
+    from msgpack import fallback
+
+    from robotd.telemetry_pack import make_packer
+
+    message = {"v": 1, "seq": 7, "t": 1.7e9, "mono": 12.5, "robot": "r1",
+               **example_fields("perception")}
+    ours, slow = make_packer(), fallback.Packer(use_bin_type=True)
+    ratios = []
+    for _ in range(repeats):  # side by side, so that the machine's load cancels
+        ours_s = timeit.timeit(lambda: ours(message), number=200)
+        slow_s = timeit.timeit(lambda: slow.pack(message), number=200)
+        ratios.append(ours_s / slow_s)
+    return statistics.median(ratios)
+
+
 def run(quick: bool) -> dict[str, Any]:
     """Measure; ``quick`` is a smoke run (fewer ticks and repeats)."""
     repeats = 3 if quick else 7
@@ -184,6 +202,7 @@ def run(quick: bool) -> dict[str, Any]:
         "ratio_stalled_reading": ratio("stalled", "reading"),
         "ratio_stalled_none": ratio("stalled", "none"),
         "per_message_us": per_message,
+        "packer_vs_pure_python": packer_vs_fallback(3 if quick else 7),
         "ok": worst_mean_us <= BUDGET_US,
     }
 
@@ -204,6 +223,9 @@ def format_table(result: dict[str, Any]) -> str:
                  f"{'met' if result['ok'] else 'MISSED'}")
     lines.append("  one message (encode + send), us: " + ", ".join(
         f"{topic} {us:.1f}" for topic, us in result["per_message_us"].items()))
+    if "packer_vs_pure_python" in result:
+        lines.append(f"  our packer / msgpack's pure-Python Packer: "
+                     f"{result['packer_vs_pure_python']:.2f}x")
     return "\n".join(lines)
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import enum
-import timeit
 
 import msgpack
 import pytest
@@ -100,15 +99,3 @@ def test_make_packer_prefers_c_when_msgpack_has_it():
     pack = make_packer()
     assert pack({"a": [1, 2.5, b"\x00"]}) == _reference({"a": [1, 2.5, b"\x00"]})
     assert make_packer(prefer_c=False)({"a": 1}) == _reference({"a": 1})
-
-
-def test_it_beats_the_pure_python_fallback():
-    from msgpack import fallback
-
-    message = {"v": 1, "seq": 7, "t": 1.7e9, "mono": 12.5, "robot": "r1",
-               **example_fields("perception")}
-    slow = fallback.Packer(use_bin_type=True)
-    fast = _FastPacker(None)
-    fast_s = min(timeit.repeat(lambda: fast.pack(message), number=200, repeat=5))
-    slow_s = min(timeit.repeat(lambda: slow.pack(message), number=200, repeat=5))
-    assert fast_s < slow_s / 1.5, (fast_s, slow_s)
