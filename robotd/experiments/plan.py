@@ -229,6 +229,8 @@ def median_report(runs: list[dict[str, Any]]) -> dict[str, Any]:
             "action_patterns": statistics.median(r["action_patterns"] for r in rows),
             "action_patterns_mean": round(statistics.fmean(r["action_patterns"] for r in rows),
                                           2),
+            "explorations": statistics.median(r.get("explorations", 0) for r in rows),
+            "dbms": statistics.median(r.get("dbms", 0) for r in rows),
             "satisfied": all(r["satisfied"] for r in rows),
             "satisfied_rate": statistics.fmean(r["satisfied"] for r in rows),
             "duration_s": round(statistics.median(r["duration_s"] for r in rows), 1),
@@ -239,6 +241,7 @@ def median_report(runs: list[dict[str, Any]]) -> dict[str, Any]:
             "plan_after": first["plan_after"],
             "per_seed": [{"seed": r["seed"],
                           "action_patterns": [t["action_patterns"] for t in r["trials"]],
+                          "explorations": [t.get("explorations", 0) for t in r["trials"]],
                           "satisfied": [t["satisfied"] for t in r["trials"]],
                           "outcomes": [t["outcome"] for t in r["trials"]],
                           "plan_after": r["plan_after"]} for r in runs]}
@@ -273,6 +276,7 @@ def format_report(report: dict[str, Any]) -> str:
     lines = [f"Table II ({head}): action patterns per learning trial"]
     lines.append("  trial            " + "".join(f"{t['trial']:>7d}" for t in trials))
     lines.append("  action patterns  " + "".join(f"{t['action_patterns']:>7g}" for t in trials))
+    lines.append("  explorations     " + "".join(f"{t['explorations']:>7g}" for t in trials))
     lines.append("  both tasks done  " + "".join(
         f"{'yes' if t['satisfied'] else 'no':>7s}" for t in trials))
     lines.append("  paper            " + "".join(f"{n:>7d}" for n in (45, 12, 8, 7, 7)

@@ -46,6 +46,7 @@ def test_the_median_report_over_seeds() -> None:
         return {"seed": seed, "scenario": {}, "plan_before": {}, "plan_after": {"s": seed},
                 "trials": [{"trial": i + 1, "action_patterns": n, "satisfied": s,
                             "outcome": "success" if s else "timeout", "duration_s": 10.0,
+                            "explorations": 2 * n, "dbms": i,
                             "task_switches": 1}
                            for i, (n, s) in enumerate(zip(counts, ok, strict=True))]}
 
@@ -53,6 +54,9 @@ def test_the_median_report_over_seeds() -> None:
                             run(2, [30, 12, 9], [True, False, True])])
     assert report["seeds"] == [0, 1, 2]
     assert [t["action_patterns"] for t in report["trials"]] == [40, 10, 7]
+    assert [t["explorations"] for t in report["trials"]] == [80, 20, 14]
+    assert [t["dbms"] for t in report["trials"]] == [0, 1, 2]
+    assert report["per_seed"][1]["explorations"] == [100, 16, 12]
     assert [t["satisfied"] for t in report["trials"]] == [True, False, True]
     assert report["trials"][1]["satisfied_rate"] == pytest.approx(2 / 3)
     assert [p["plan_after"] for p in report["per_seed"]] == [{"s": 0}, {"s": 1}, {"s": 2}]
@@ -77,6 +81,7 @@ def test_the_command_prints_table_ii_or_one_json_document(monkeypatch, capsys,
     text = capsys.readouterr().out
     assert text.startswith(f"Table II (seed {SEED})")
     assert "paper                 45     12      8" in text
+    assert "explorations" in text
     assert "before learning:" in text and "after learning:" in text
 
 
