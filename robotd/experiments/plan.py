@@ -276,7 +276,9 @@ def format_report(report: dict[str, Any]) -> str:
     lines = [f"Table II ({head}): action patterns per learning trial"]
     lines.append("  trial            " + "".join(f"{t['trial']:>7d}" for t in trials))
     lines.append("  action patterns  " + "".join(f"{t['action_patterns']:>7g}" for t in trials))
-    lines.append("  explorations     " + "".join(f"{t['explorations']:>7g}" for t in trials))
+    if all("explorations" in t for t in trials):  # (documents of older versions lack it)
+        lines.append("  explorations     " + "".join(f"{t['explorations']:>7g}"
+                                                     for t in trials))
     lines.append("  both tasks done  " + "".join(
         f"{'yes' if t['satisfied'] else 'no':>7s}" for t in trials))
     lines.append("  paper            " + "".join(f"{n:>7d}" for n in (45, 12, 8, 7, 7)
