@@ -184,7 +184,11 @@ class AsmBrain:
                 percept, released):
             return
         self._stale = 0
-        self._finish_firing(percept, released, interrupted=entering)
+        # A task switch cuts the firing short and teaches nothing, unless the firing reached
+        # its task's goal: that is why the task let go (its goal's PF term), and the reward
+        # must reach the plan learner, or a task satisfied before another never learns.
+        self._finish_firing(percept, released,
+                            interrupted=entering and not self._fired_goal_reached(released))
         situation = self._task_pf(task, released)
         if entering:
             self.plan_learner.enter(task, situation)
@@ -220,6 +224,12 @@ class AsmBrain:
                                                                           released),
                                                 avoid=avoid)
         self._fire(percept, pattern, pf, None, task)
+
+    def _fired_goal_reached(self, released: frozenset[str]) -> bool:
+        """Whether the task of the firing in progress has its goal released."""
+        if self.fired_task is None:
+            return False
+        return self.plan.sbm(self.fired_task).goal in released
 
     def _explore_pfs(self, task: SBM, situation: str, released: frozenset[str]
                      ) -> list[str]:

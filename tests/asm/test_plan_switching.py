@@ -20,12 +20,13 @@ from asm_helpers import obj
 SAG = 0.06  # the reading's swing between standing and driving
 
 
-def observation(now_s: float, battery: float, *, charging: bool = False) -> Observation:
+def observation(now_s: float, battery: float, *, charging: bool = False,
+                box_in_goal: bool = False) -> Observation:
     states = {"box": obj("box", 20.0, 0.8), "goal": obj("goal", 35.0, 1.6),
               "charger": obj("charger", None)}
     return Observation(now_s, states, {k: s.bearing_deg for k, s in states.items()},
                        frozenset(("box", "goal")), battery, charging, 0.0, -20.0,
-                       {"box_in_goal": False})
+                       {"box_in_goal": box_in_goal})
 
 
 def sweep(brain: AsmBrain, *, dock_on_the_way_up: bool = False
@@ -74,3 +75,22 @@ def test_weak_inhibition_flickers_with_the_sag() -> None:
     # The same sweep with I < 1: one switching point, crossed back and forth by the sag.
     switches = sweep(brain_for("innate", inhibition_gain=0.5))
     assert len(switches) > 5
+
+
+def test_a_task_satisfied_first_still_rewards_the_firing_that_did_it() -> None:
+    # Box pushing goes first (the battery is fine), explores, and the box reaches the goal:
+    # the task lets go at once, and the firing that got there must still reach the plan
+    # learner as a success, though the switch to charging cuts it short.
+    config = with_overrides(Config(), learn={"learner": "hand"}, asm={"plan": "innate"})
+    brain = AsmBrain(config, mode="learn", seed=1)
+    now_s = 0.0
+    for _ in range(20):
+        brain.step(observation(now_s, 0.7))
+        now_s += 0.1
+    assert brain.task is not None and brain.task.name == "box-pushing"
+    assert brain.fired_task == "box-pushing"
+    for _ in range(20):
+        brain.step(observation(now_s, 0.7, box_in_goal=True))
+        now_s += 0.1
+    assert brain.task.name == "battery-charging"
+    assert "box_in_goal" in brain.plan_learner.learner.goals
