@@ -11,10 +11,10 @@ UTF-8), so another tool can recompute it (see docs/tables.md).
 
 from __future__ import annotations
 
-import importlib
+import hashlib
 import json
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 from robotd.errors import TableError
@@ -22,25 +22,6 @@ from robotd.persist.errors import SignatureMismatchError
 from robotd.persist.plain import describe, key_path
 
 DIGEST_BYTES = 32
-
-
-def _sha256_factory() -> Callable[[bytes], Any]:
-    """CPython's own SHA-256 where it has it, as the standard library's ``random`` does.
-
-    ``hashlib`` loads OpenSSL's libcrypto (3.6 MB of the daemon's RSS on numpy 2 stacks, ~3 ms
-    of its start) for one digest at start; the builtin module computes the same digest.
-    """
-    for module in ("_sha256", "_sha2"):  # CPython 3.11; 3.12 and later
-        try:
-            return importlib.import_module(module).sha256  # type: ignore[no-any-return]
-        except (ImportError, AttributeError):
-            continue
-    import hashlib
-
-    return hashlib.sha256
-
-
-_sha256 = _sha256_factory()
 
 
 def canonical_json(signature: Mapping[str, Any]) -> bytes:
@@ -55,7 +36,7 @@ def canonical_json(signature: Mapping[str, Any]) -> bytes:
 
 def signature_digest(signature: Mapping[str, Any]) -> bytes:
     """SHA-256 of :func:`canonical_json` (32 bytes)."""
-    return bytes(_sha256(canonical_json(signature)).digest())
+    return hashlib.sha256(canonical_json(signature)).digest()
 
 
 def signature_differences(ours: Any, theirs: Any, path: str = "", *, here: str = "here",
