@@ -20,9 +20,9 @@ should not pay for them.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from robotd.lazy import lazy_getattr
 from robotd.persist.autosave import Autosaver, SnapshotFn
 from robotd.persist.errors import (
     CorruptTableError,
@@ -61,14 +61,7 @@ _LAZY: dict[str, str] = {
     "write_tables_file": "robotd.persist.transfer",
 }
 
-
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # found directly from now on
-    return value
+__getattr__ = lazy_getattr(__name__, _LAZY, globals())
 
 
 def __dir__() -> list[str]:

@@ -13,9 +13,9 @@ numpy (the ASM and the table store only need the state descriptions):
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from robotd.lazy import lazy_getattr
 from robotd.vision.detection import Detection
 from robotd.vision.statespace import (
     UNKNOWN,
@@ -52,9 +52,4 @@ _LAZY = {
     "HeadGeometry": "robotd.vision.geometry",
 }
 
-
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'robotd.vision' has no attribute {name!r}")
-    return getattr(importlib.import_module(module), name)
+__getattr__ = lazy_getattr(__name__, _LAZY, globals())
