@@ -368,8 +368,9 @@ class LearnConfig:
     """The learner of the action patterns and of the DBMs, and its parameters.
 
     ``learner = "hand"`` uses the hand-coded action patterns instead of learning them.  The
-    defaults are the recommended configuration (docs/learning.md says why); ``eta`` and
-    ``q_init`` left out mean the learner's own default for its variant.
+    defaults are the recommended configuration (docs/learning.md and docs/experiments.md say
+    why); ``eta`` and ``q_init`` set to None (from Python) mean the learner's own default for its
+    variant; ``eta = 1.0`` in a file is the library's default for "path" and "bound".
     """
 
     learner: Literal["spql", "q", "dyna", "hand"] = "spql"
@@ -382,7 +383,11 @@ class LearnConfig:
     # tried in vain, which spreads the first trial's exploration (docs/asm.md).
     q_init: float | None = 0.01
     spql_variant: str = "path"
-    eta: float | None = None
+    # SPQL's boost: a tenth of the way to the shortest path's value per pass.  The library's
+    # default (None: 1.0 for "path"/"bound", 0.5 for "paper") is the fastest on Markov
+    # problems; on the robot's noisy perception a full boost locks in paths seen once, and
+    # 0.1 learned the PBIG patterns best (docs/experiments.md, Table I).
+    eta: float | None = 0.1
     reward_threshold: float = 0.5
     max_ltm_edges: int = 20000
     planning_steps: int = 10  # Dyna-Q's simulated backups per real step

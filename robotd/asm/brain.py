@@ -82,8 +82,11 @@ class AsmBrain:
                                         reflex_steps=asm.bump_reflex_steps)
         self.plan: ReactivePlan = build_plan(self.plan_kind, asm)
         plan_kind = "spql" if self.learner_kind == "hand" else self.learner_kind
+        # The plan learner has its own step size and discount, and SPQL's full boost (eta
+        # None): its transitions are a few long firings, not noisy primitive steps.
         plan_params = dataclasses.replace(config.learn, alpha=asm.plan_alpha,
-                                          gamma=asm.plan_gamma, epsilon=asm.plan_epsilon)
+                                          gamma=asm.plan_gamma, epsilon=asm.plan_epsilon,
+                                          eta=None)
         self.plan_learner = PlanLearner(
             make_learner(plan_params, len(ALL_PATTERNS), seed=seed * 100 + 99,
                          kind=plan_kind),
