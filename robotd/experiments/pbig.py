@@ -16,10 +16,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import statistics
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +27,7 @@ from robotd.config import Config, load_config, with_overrides
 from robotd.errors import UsageError
 from robotd.experiments.episodes import EpisodeResult, SimRunner
 from robotd.experiments.progress import Progress
+from robotd.experiments.seeds import run_seeds
 
 TRIAL_TIMEOUT_S = 300.0  # a learning trial's time limit (simulated)
 EVAL_TIMEOUT_S = 120.0
@@ -163,16 +162,10 @@ def run_experiment(config: Config, *, learner: str, trials: int, starts: int, se
         if progress is not None:
             progress.advance()
         return run
-    workers = workers or min(seeds, os.cpu_count() or 1)
-    runs: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(run_seed, config, learner=learner, trials=trials, starts=starts,
-                               seed=s, tables=tables, learn=learn)
-                   for s in range(seed, seed + seeds)]
-        for future in futures:
-            runs.append(future.result())
-            if progress is not None:
-                progress.advance(note=f"seed {runs[-1]['seed']}")
+    # Several seeds write no tables (which seed's would they be?).
+    runs = run_seeds(run_seed, seed=seed, seeds=seeds, workers=workers, progress=progress,
+                     config=config, learner=learner, trials=trials, starts=starts,
+                     tables=tables, learn=learn)
     return _median_report(runs)
 
 

@@ -25,11 +25,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import sys
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,6 +38,7 @@ from robotd.config import Config, load_config, with_overrides
 from robotd.errors import HalError, UsageError
 from robotd.experiments.episodes import SimRunner
 from robotd.experiments.progress import Progress
+from robotd.experiments.seeds import run_seeds
 from robotd.hal.bundle import Outcome
 
 BATTERY_START = 0.4  # charge fraction at the start of every trial
@@ -256,15 +255,8 @@ def run_experiment(config: Config, *, trials: int, seed: int, seeds: int = 1,
         if progress is not None:
             progress.advance()
         return run
-    workers = workers or min(seeds, os.cpu_count() or 1)
-    runs: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(run_seed, config, trials=trials, seed=s, scenario=scenario)
-                   for s in range(seed, seed + seeds)]
-        for future in futures:
-            runs.append(future.result())
-            if progress is not None:
-                progress.advance(note=f"seed {runs[-1]['seed']}")
+    runs = run_seeds(run_seed, seed=seed, seeds=seeds, workers=workers, progress=progress,
+                     config=config, trials=trials, scenario=scenario)
     return median_report(runs)
 
 
