@@ -236,7 +236,10 @@ class AsmBrain:
 
     def _explore_pfs(self, task: SBM, situation: str, released: frozenset[str]
                      ) -> list[str]:
-        """Step 1's candidates: the task's situation, or every released non-goal filter."""
+        """Step 1's candidates: the task's situation, or every released filter but the ends.
+
+        The ends: each task's goal, and ``charged`` (the charging task's consummation).
+        """
         if self.config.asm.plan_explore_pfs == "situation":
             return [situation]
         goals = {sbm.goal for sbm in self.plan.sbms}
