@@ -477,6 +477,10 @@ class AsmConfig:
     # are mutually exclusive), or "released", any released filter of any task, the paper's
     # literal "randomly selected among all PFs that have a value above the threshold"
     plan_explore_pfs: Literal["situation", "released"] = "situation"
+    # step 2's choice among the filter's LTM elements: "best", the most reliable (the least
+    # tried among equals), or "weighted", at random in proportion to reliability (the other
+    # reading of "chosen by considering the extracted reliability values")
+    plan_explore_choice: Literal["best", "weighted"] = "best"
 
     def __post_init__(self) -> None:
         for name, actions in self.pattern_actions.items():

@@ -42,6 +42,8 @@ PATTERN_STATES = {
     "turn": "(box.bearing,)",
     "push": "(box.bearing, phi, goal.distance)",
 }
+#: the plan learner's states (see :mod:`robotd.asm.plan_learning`)
+PLAN_STATES = "(sbm, perception filter)"
 
 
 class AsmBrain:
@@ -92,7 +94,7 @@ class AsmBrain:
                          kind=plan_kind),
             ALL_PATTERNS, seed=seed * 100 + 98, dbm_threshold=asm.dbm_threshold,
             repeat_limit=asm.repeat_limit, epsilon=asm.plan_epsilon,
-            min_count=asm.dbm_min_count)
+            min_count=asm.dbm_min_count, choice=asm.plan_explore_choice)
         self.drives = Drives(asm)
         self.task: SBM | None = None
         self.fired_by: DBM | None = None  # None: fired by exploration (or nothing)
@@ -397,6 +399,7 @@ class AsmBrain:
         return {
             "state_space": state_space(self.config.filter, labels).as_dict(),
             "pattern_states": PATTERN_STATES,
+            "plan_states": PLAN_STATES,
             "phi_edges_deg": list(self.config.asm.phi_edges_deg),
             "move_to_edges_deg": [list(self.config.asm.move_to_bearing_edges_deg),
                                   list(self.config.asm.move_to_phi_edges_deg)],

@@ -11,14 +11,18 @@ Exploring is steps 1-5 of III.B:
 
 1. a perception filter is chosen at random among the task's situation filters that are
    released (they are designed mutually exclusive, so this is the situation itself);
-2. an LTM element for it, an action pattern, is chosen by reliability: the most reliable
-   (``Q(pf, pattern)`` of the SPQL learner; among equals the least tried, then at random),
-   or with probability ``plan_epsilon`` any other;
+2. an LTM element for it, an action pattern, is chosen by reliability (``Q(pf, pattern)``
+   of the SPQL learner): with ``choice = "best"`` the most reliable (among equals the least
+   tried, then at random), with ``"weighted"`` at random in proportion to reliability; or,
+   with probability ``plan_epsilon``, any other;
 3. the pair is performed for a fixed period (``explore_period_s``), or until the situation
    changes or the pattern gives up (the brain times it);
 4. the reliabilities are updated by SPQL: the past filter is ``s``, the past pattern ``a``,
    the current filter ``s'``, and the reward is 1 when ``s'`` is the task's goal; a firing
-   that left the situation as it was goes to a terminal ``failed`` state instead;
+   that left the situation as it was goes to a terminal ``failed`` state instead.  The
+   learner's states are ``(task, filter)`` pairs: a reliability is the chance of reaching
+   *this* task's goal, so what a charging exploration did facing the box (step 1 may pick
+   any released filter) does not lower the box-pushing DBMs' reliabilities, nor the reverse;
 5. repeated until the task is done or the trial times out.
 
 Every performed pattern is such an experience, whether exploration or a DBM fired it, so the
@@ -41,6 +45,7 @@ from __future__ import annotations
 import random
 from collections import Counter
 from collections.abc import Callable, Collection, Sequence
+from typing import Literal
 
 from robotd.asm.motivation import DBM, SBM
 from robotd.learn.base import TabularLearner
@@ -48,9 +53,19 @@ from robotd.learn.base import TabularLearner
 FAILURES = ("no_dbm", "no_match", "repeated")
 #: the plan learner's terminal state of a firing that changed nothing (see ``observe``)
 FAILED = "failed"
+
+#: a state of the plan learner: (the task's SBM name, a perception filter name)
+PlanState = tuple[str, str]
+
+
+def plan_state(sbm: SBM, pf: str) -> PlanState:
+    """The plan learner's state for ``pf`` met while ``sbm`` is the task."""
+    return (sbm.name, pf)
 #: how much more reliable another pattern must be to replace a filter's DBM: patterns that
 #: work alike (two that keep still on the dock) must not swap places at every update
 REPLACE_MARGIN = 0.05
+#: the least weight of a pattern in the "weighted" choice of step 2
+WEIGHT_FLOOR = 1e-3
 
 
 class PlanLearner:
@@ -58,7 +73,8 @@ class PlanLearner:
 
     def __init__(self, learner: TabularLearner, patterns: Sequence[str], *, seed: int,
                  dbm_threshold: float = 0.5, repeat_limit: int = 3,
-                 epsilon: float = 0.1, min_count: int = 1) -> None:
+                 epsilon: float = 0.1, min_count: int = 1,
+                 choice: Literal["best", "weighted"] = "best") -> None:
         if learner.n_actions != len(patterns):
             raise ValueError("the plan learner needs one action per action pattern")
         self.learner = learner
@@ -68,6 +84,9 @@ class PlanLearner:
         self.repeat_limit = repeat_limit
         self.epsilon = epsilon
         self.min_count = min_count
+        if choice not in ("best", "weighted"):
+            raise ValueError(f"choice must be 'best' or 'weighted', not {choice!r}")
+        self.choice = choice
         self._rng = random.Random(seed)
         self.failures: Counter[str] = Counter({name: 0 for name in FAILURES})
         self.explorations = 0
@@ -104,16 +123,20 @@ class PlanLearner:
         if not released_situations:
             raise ValueError("exploring needs a released perception filter")
         pf = released_situations[self._rng.randrange(len(released_situations))]
-        values = self.learner.q_values(pf)
+        values = self.learner.q_values(plan_state(sbm, pf))
         allowed = self._allowed(sbm) or list(range(len(self.patterns)))
         candidates = [i for i in allowed if self.patterns[i] not in avoid] or allowed
         if self._rng.random() < self.epsilon:
             action = candidates[self._rng.randrange(len(candidates))]
+        elif self.choice == "weighted":
+            # Every pattern keeps a chance (a floor), however unreliable it has proved so far.
+            weights = [max(float(values[i]), WEIGHT_FLOOR) for i in candidates]
+            action = self._rng.choices(candidates, weights=weights)[0]
         else:
             best = max(values[i] for i in candidates)
             ties = [i for i in candidates if values[i] == best]
             if len(ties) > 1:  # the least tried first: every pattern gets its chance
-                visits = self.learner.visits(pf)
+                visits = self.learner.visits(plan_state(sbm, pf))
                 fewest = min(visits[i] for i in ties)
                 ties = [i for i in ties if visits[i] == fewest]
             action = ties[self._rng.randrange(len(ties))]
@@ -137,16 +160,18 @@ class PlanLearner:
         would otherwise keep the failing pattern's own value up (``gamma max Q(s, .)``).
         """
         action = self._index[pattern]
+        past = plan_state(sbm, past_pf)
         if current_pf == past_pf:
-            self.learner.update(past_pf, action, 0.0, FAILED, True)
+            self.learner.update(past, action, 0.0, (sbm.name, FAILED), True)
         else:
-            self.learner.update(past_pf, action, 1.0 if done else 0.0, current_pf, done)
+            self.learner.update(past, action, 1.0 if done else 0.0,
+                                plan_state(sbm, current_pf), done)
         self.changes += 1
         self.consolidate(sbm)
 
-    def reliability(self, pf: str, pattern: str) -> float:
-        """``Q(pf, pattern)``: the reliability of the LTM element."""
-        return self.learner.q_values(pf)[self._index[pattern]]
+    def reliability(self, sbm: SBM, pf: str, pattern: str) -> float:
+        """``Q((task, pf), pattern)``: the reliability of the LTM element for ``sbm``."""
+        return self.learner.q_values(plan_state(sbm, pf))[self._index[pattern]]
 
     def consolidate(self, sbm: SBM) -> bool:
         """Make the reliable LTM elements of ``sbm``'s filters DBMs; True if the tree changed."""
@@ -155,10 +180,10 @@ class PlanLearner:
         if not allowed:
             return False
         # Values mean something once the goal has been reached: before, every one is ~0.
-        informed = sbm.goal in getattr(self.learner, "goals", ())
+        informed = plan_state(sbm, sbm.goal) in getattr(self.learner, "goals", ())
         for pf in sbm.situations:
-            values = self.learner.q_values(pf)
-            visits = self.learner.visits(pf)
+            values = self.learner.q_values(plan_state(sbm, pf))
+            visits = self.learner.visits(plan_state(sbm, pf))
             best = max(allowed, key=lambda i: (values[i], -i))
             for _, node, _ in list(sbm.all_dbms()):
                 if node.pf != pf:
@@ -192,7 +217,7 @@ class PlanLearner:
         index = self._index.get(parent.pattern)
         if ltm is None or index is None or parent.pf == child.pf:
             return 0
-        return int(ltm.count(parent.pf, index, child.pf))
+        return int(ltm.count(plan_state(sbm, parent.pf), index, plan_state(sbm, child.pf)))
 
 
 LinkCount = Callable[[SBM, "DBM | None", DBM], int]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
+from typing import Literal
 
 import pytest
 
@@ -16,11 +17,13 @@ WORLD = {("a", "p1"): "b", ("b", "p2"): "c", ("c", "p3"): "g"}
 
 
 def make(seed: int = 0, *, epsilon: float = 0.1, min_count: int = 2,
-         repertoire: tuple[str, ...] = ()) -> tuple[PlanLearner, SBM, ReactivePlan]:
+         repertoire: tuple[str, ...] = (), choice: Literal["best", "weighted"] = "best",
+         ) -> tuple[PlanLearner, SBM, ReactivePlan]:
     learner = SPQL(len(PATTERNS), alpha=0.5, gamma=0.8, epsilon=epsilon, seed=seed,
                    q_init=0.01)
     plan_learner = PlanLearner(learner, PATTERNS, seed=seed, dbm_threshold=0.3,
-                               repeat_limit=3, epsilon=epsilon, min_count=min_count)
+                               repeat_limit=3, epsilon=epsilon, min_count=min_count,
+                               choice=choice)
     sbm = SBM("task", {"d": 1.0}, {}, ("a", "b", "c"), "g", repertoire=repertoire)
     return plan_learner, sbm, ReactivePlan([sbm])
 
@@ -140,6 +143,24 @@ def test_explore_picks_the_most_reliable_least_tried_allowed_pattern() -> None:
     assert plan_learner.explorations == 30 + 40 + 3
 
 
+def test_the_weighted_choice_picks_in_proportion_to_reliability() -> None:
+    plan_learner, sbm, _ = make(epsilon=0.0, choice="weighted")
+    picks = Counter(plan_learner.explore(sbm, ["b"])[1] for _ in range(400))
+    assert set(picks) == set(PATTERNS) and min(picks.values()) > 60  # all equal: uniform
+    for _ in range(3):
+        plan_learner.observe(sbm, "b", "p2", "c", False)
+        plan_learner.observe(sbm, "c", "p3", "g", True)
+        plan_learner.observe(sbm, "b", "p0", "b", False)  # p0 fails here
+    values = [plan_learner.reliability(sbm, "b", p) for p in PATTERNS]
+    picks = Counter(plan_learner.explore(sbm, ["b"])[1] for _ in range(2000))
+    share = picks["p2"] / 2000
+    assert share == pytest.approx(values[2] / sum(max(v, 1e-3) for v in values), abs=0.05)
+    assert picks["p1"] > 0 and picks["p3"] > 0  # the others keep their chance
+    assert picks["p0"] < picks["p1"]  # the one that failed, less than the untried
+    with pytest.raises(ValueError):
+        PlanLearner(plan_learner.learner, PATTERNS, seed=0, choice="roulette")  # type: ignore[arg-type]
+
+
 def test_epsilon_explores_the_whole_repertoire() -> None:
     plan_learner, sbm, _ = make(epsilon=1.0)
     for _ in range(3):
@@ -180,3 +201,18 @@ def test_step_one_draws_from_the_configured_filters(setting: str, expected: list
     push = brain.plan.sbm("box-pushing")
     released = frozenset({"box_seen", "charger_seen", "charged", "docked"})
     assert brain._explore_pfs(push, "box_seen", released) == expected
+
+
+def test_what_one_task_learns_facing_a_filter_leaves_the_other_tasks_reliabilities_alone() -> None:
+    plan_learner, box, _ = make()
+    charge = SBM("charge", {"d": 1.0}, {}, ("x", "b"), "h")
+    for _ in range(5):
+        plan_learner.observe(box, "b", "p2", "c", False)
+        plan_learner.observe(box, "c", "p3", "g", True)
+    learned = plan_learner.reliability(box, "b", "p2")
+    assert learned > 0.3
+    for _ in range(20):  # the charging task fires p2 facing "b" too, and it never helps there
+        plan_learner.observe(charge, "b", "p2", "x", False)
+    assert plan_learner.reliability(box, "b", "p2") == learned
+    assert plan_learner.reliability(charge, "b", "p2") < 0.05
+    assert {(d.pf, d.pattern) for _, d, _ in box.all_dbms()} == {("b", "p2"), ("c", "p3")}

@@ -93,4 +93,4 @@ def test_a_task_satisfied_first_still_rewards_the_firing_that_did_it() -> None:
         brain.step(observation(now_s, 0.7, box_in_goal=True))
         now_s += 0.1
     assert brain.task.name == "battery-charging"
-    assert "box_in_goal" in brain.plan_learner.learner.goals
+    assert ("box-pushing", "box_in_goal") in brain.plan_learner.learner.goals
