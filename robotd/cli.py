@@ -53,15 +53,7 @@ def _add_hal_args(parser: argparse.ArgumentParser) -> None:
                              "file:///path/run.mp4, sim://)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The whole command line."""
-    parser = _Parser(prog="robotd", description="The on-robot runtime of a small learning "
-                     "mobile robot, and the tools to set it up, watch it and move its tables.")
-    parser.add_argument("--version", action="version", version=f"robotd {__version__}")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-
-    # run ---------------------------------------------------------------------------------
-    run = sub.add_parser("run", help="run the daemon")
+def _add_run_command(run: argparse.ArgumentParser) -> None:
     _add_config_args(run)
     _add_hal_args(run)
     run.add_argument("--state-dir", metavar="D", help="where the learned tables live")
@@ -75,8 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--log-level", choices=("debug", "info", "warning", "error"))
     run.set_defaults(handler=_handler("robotd.daemon:cmd_run"))
 
-    # watch / record / replay ----------------------------------------------------------------
-    watch = sub.add_parser("watch", help="live view of one robot's telemetry, or a fleet's")
+
+def _add_watch_command(watch: argparse.ArgumentParser) -> None:
     watch.add_argument("endpoints", nargs="*", metavar="ENDPOINT",
                        help="telemetry endpoints (default tcp://127.0.0.1:5555)")
     watch.add_argument("--topic", action="append", metavar="T",
@@ -87,7 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="give up after S seconds without a message")
     watch.set_defaults(handler=_handler("robotd.watch:cmd_watch"))
 
-    record = sub.add_parser("record", help="record telemetry to a file")
+
+def _add_record_command(record: argparse.ArgumentParser) -> None:
     record.add_argument("file", metavar="FILE")
     record.add_argument("endpoints", nargs="*", metavar="ENDPOINT")
     record.add_argument("--count", type=int, metavar="N", help="stop after N messages")
@@ -95,15 +88,16 @@ def build_parser() -> argparse.ArgumentParser:
     record.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     record.set_defaults(handler=_handler("robotd.watch:cmd_record"))
 
-    replay = sub.add_parser("replay", help="print or re-publish a telemetry recording")
+
+def _add_replay_command(replay: argparse.ArgumentParser) -> None:
     replay.add_argument("file", metavar="FILE")
     replay.add_argument("--publish", metavar="ENDPOINT", help="re-publish on this endpoint")
     replay.add_argument("--speed", type=float, default=1.0, help="time scale when publishing")
     replay.add_argument("--json", action="store_true", help="one JSON object per message")
     replay.set_defaults(handler=_handler("robotd.watch:cmd_replay"))
 
-    # hal check ------------------------------------------------------------------------------
-    hal = sub.add_parser("hal", help="hardware bring-up")
+
+def _add_hal_command(hal: argparse.ArgumentParser) -> None:
     hal_sub = hal.add_subparsers(dest="hal_command", metavar="SUBCOMMAND", required=True,
                                  parser_class=_Parser)
     check = hal_sub.add_parser("check", help="self-test every device, one line per check")
@@ -112,8 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--json", action="store_true")
     check.set_defaults(handler=_handler("robotd.hal.check:cmd_check"))
 
-    # plan show --------------------------------------------------------------------------------
-    plan = sub.add_parser("plan", help="the reactive behaviour plan (SBM/DBM trees)")
+
+def _add_plan_command(plan: argparse.ArgumentParser) -> None:
     plan_sub = plan.add_subparsers(dest="plan_command", metavar="SUBCOMMAND", required=True,
                                    parser_class=_Parser)
     show = plan_sub.add_parser("show", help="print the plan as text or Graphviz dot")
@@ -123,8 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--dot", action="store_true", help="Graphviz dot instead of text")
     show.set_defaults(handler=_handler("robotd.asm.plan_cli:cmd_plan_show"))
 
-    # tables -----------------------------------------------------------------------------------
-    tables = sub.add_parser("tables", help="inspect, export, import and compare learned tables")
+
+def _add_tables_command(tables: argparse.ArgumentParser) -> None:
     tables_sub = tables.add_subparsers(dest="tables_command", metavar="SUBCOMMAND",
                                        required=True, parser_class=_Parser)
     inspect = tables_sub.add_parser("inspect", help="header, sizes, counts and signature")
@@ -147,8 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     diff.add_argument("--json", action="store_true")
     diff.set_defaults(handler=_handler("robotd.persist.cli:cmd_diff"))
 
-    # experiment ---------------------------------------------------------------------------------
-    experiment = sub.add_parser("experiment", help="reproduce the paper's experiments")
+
+def _add_experiment_command(experiment: argparse.ArgumentParser) -> None:
     exp_sub = experiment.add_subparsers(dest="experiment_command", metavar="EXPERIMENT",
                                         required=True, parser_class=_Parser)
     pbig = exp_sub.add_parser("pbig", help="learn the action patterns of the PBIG task (Table I)")
@@ -174,8 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
     plan_exp.add_argument("--json", action="store_true")
     plan_exp.set_defaults(handler=_handler("robotd.experiments.plan:cmd_plan"))
 
-    # vision -------------------------------------------------------------------------------------
-    vision = sub.add_parser("vision", help="colour segmentation tools for setting a robot up")
+
+def _add_vision_command(vision: argparse.ArgumentParser) -> None:
     vision_sub = vision.add_subparsers(dest="vision_command", metavar="SUBCOMMAND",
                                        required=True, parser_class=_Parser)
     detect = vision_sub.add_parser("detect", help="the detections in one image")
@@ -199,8 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate.add_argument("--json", action="store_true")
     calibrate.set_defaults(handler=_handler("robotd.vision.tools:cmd_calibrate"))
 
-    # bench ------------------------------------------------------------------------------------
-    bench = sub.add_parser("bench", help="the performance budget, side by side")
+
+def _add_bench_command(bench: argparse.ArgumentParser) -> None:
     bench.add_argument("--json", action="store_true",
                        help="one JSON document on stdout instead of the table")
     bench.add_argument("--plot", metavar="OUT.png",
@@ -212,12 +206,43 @@ def build_parser() -> argparse.ArgumentParser:
                             "vision, asm, telemetry, learning, persist, sim, realtime (cpu, "
                             "memory), growth, ready")
     bench.set_defaults(handler=_handler("robotd.bench:cmd_bench"))
+
+
+#: every subcommand: its name, its one-line help, and what adds its arguments
+_COMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None]]] = {
+    "run": ("run the daemon", _add_run_command),
+    "watch": ("live view of one robot's telemetry, or a fleet's", _add_watch_command),
+    "record": ("record telemetry to a file", _add_record_command),
+    "replay": ("print or re-publish a telemetry recording", _add_replay_command),
+    "hal": ("hardware bring-up", _add_hal_command),
+    "plan": ("the reactive behaviour plan (SBM/DBM trees)", _add_plan_command),
+    "tables": ("inspect, export, import and compare learned tables", _add_tables_command),
+    "experiment": ("reproduce the paper's experiments", _add_experiment_command),
+    "vision": ("colour segmentation tools for setting a robot up", _add_vision_command),
+    "bench": ("the performance budget, side by side", _add_bench_command),
+}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line, or (``command``) only that subcommand's part of it.
+
+    ``main`` builds only the subcommand it is given: twenty-odd parsers, each asking gettext
+    for its messages, cost milliseconds that ``robotd run`` would spend before READY=1.
+    """
+    parser = _Parser(prog="robotd", description="The on-robot runtime of a small learning "
+                     "mobile robot, and the tools to set it up, watch it and move its tables.")
+    parser.add_argument("--version", action="version", version=f"robotd {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name, (help_text, add_arguments) in _COMMANDS.items():
+        if command is None or name == command:
+            add_arguments(sub.add_parser(name, help=help_text))
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``robotd`` console script and of ``python -m robotd``."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else None)
     args = parser.parse_args(argv)
     handler: Handler | None = getattr(args, "handler", None)
     if handler is None:

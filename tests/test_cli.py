@@ -41,6 +41,23 @@ def test_usage_errors_exit_2_with_one_line(capsys: pytest.CaptureFixture[str]) -
 def test_every_documented_command_parses(command: list[str]) -> None:
     args = build_parser().parse_args(command)
     assert callable(args.handler)
+    # main builds only the command it is given: the same arguments, the same defaults
+    alone = build_parser(command[0]).parse_args(command)
+    assert {k: v for k, v in vars(alone).items() if k != "handler"} == \
+        {k: v for k, v in vars(args).items() if k != "handler"}
+
+
+def test_a_parser_for_one_command_has_only_that_command(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    build_parser("tables").parse_args(["tables", "inspect", "f"])
+    with pytest.raises(SystemExit):
+        build_parser("tables").parse_args(["run"])
+    assert "invalid choice: 'run'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:  # an unknown command: every command is listed
+        main(["bogus"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'bogus'" in err and "'run'" in err and "'bench'" in err
 
 
 def test_python_m_robotd_and_version_do_not_import_cv2_or_numpy() -> None:
