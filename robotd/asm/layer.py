@@ -191,7 +191,10 @@ class ActionPatternLayer:
             self._current = STOP
             self._until_s = float("-inf")
             return
-        if pattern.failed(percept):
+        # A failure is what this firing's own primitive led to: a pattern fired in its failure
+        # state (move-to, started touching the box) acts first, or it would give up at once,
+        # be fired again at once, and the robot would stand there for the rest of the trial.
+        if self._steps_this_firing > 0 and pattern.failed(percept):
             self._close_pending(percept, reached=False, failed=True)
             self._close_journal(True)
             self.failures[pattern.name] += 1

@@ -226,3 +226,20 @@ def test_a_failure_state_ends_the_firing_as_a_terminal_transition_without_reward
     values = learner.q_values("s")
     tried = PRIMITIVES.index(action)
     assert values[tried] < 0.5 and all(v == 0.5 for i, v in enumerate(values) if i != tried)
+
+
+def test_a_pattern_fired_in_its_failure_state_acts_before_it_can_fail() -> None:
+    learner = SPQL(n_actions=len(PRIMITIVES), seed=0, q_init=0.5)
+    pattern = LearnedPattern("p", lambda p: "s" if p.band("box") != 0 else "hit",
+                             lambda p: False, learner)
+    pattern.failure_fn = lambda p: p.band("box") == 0
+    layer = make_layer({"p": pattern}, step_limit=100)
+    touching = percept(0.0, box=(0.0, 0.1))
+    for i in range(3):  # fired again and again against the box, as a fixed plan would
+        layer.fire("p", dataclasses.replace(touching, now_s=float(i)))
+        out = layer.tick(dataclasses.replace(touching, now_s=float(i)))
+        assert out.status is PatternStatus.RUNNING and out.command.action != "stop"
+        out = layer.tick(dataclasses.replace(touching, now_s=i + 0.5))  # still touching
+        assert out.status is PatternStatus.GAVE_UP
+    assert layer.steps["p"] == 3 and layer.failures["p"] == 3
+    assert learner.n_steps == 3  # each firing's one primitive was learned from (terminal)
