@@ -20,7 +20,7 @@ import logging
 import os
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import Future
 from pathlib import Path
 from types import FrameType
@@ -54,12 +54,15 @@ class Daemon:
 
     def __init__(self, config: Config, *, clock: Clock | None = None,
                  max_ticks: int | None = None, notifier: Notifier | None = None,
-                 config_path: str | None = None) -> None:
+                 config_path: str | None = None,
+                 overrides: Mapping[str, Mapping[str, Any]] | None = None) -> None:
         self.config = config
         self.clock: Clock = clock or RealClock()
         self.max_ticks = max_ticks
         self.notifier = notifier or Notifier()
         self.config_path = config_path
+        #: the command line's config keys, applied again over the file at each reload
+        self.overrides: dict[str, Mapping[str, Any]] = dict(overrides or {})
         self.robot_id = config.robot.robot_id
         self.stats = TickStats()
         self.tick_count = 0
@@ -450,24 +453,34 @@ class Daemon:
         if self.config_path is None:
             log.info("SIGHUP: no config file to reload")
             return
+        from robotd.reload import plan_reload
+
         try:
-            new = load_config(self.config_path)
-            # What needs a restart keeps its running value; the rest takes effect now.
-            new = with_overrides(new, persist={"state_dir": self.config.persist.state_dir},
-                                 hal={"url": self.config.hal.url,
-                                      "camera_url": self.config.hal.camera_url})
+            # The command line's overrides win over the file now as they did at the start.
+            new = with_overrides(load_config(self.config_path), **self.overrides)
+            running, kept = plan_reload(self.config, new)
         except ConfigError as exc:
             log.error("SIGHUP: keeping the old config: %s", exc)
             self._event("config", f"reload refused: {exc}", level="error")
             return
-        self.config = new
+        old, self.config = self.config, running
         if self.pipeline is not None:
-            self.pipeline.config = new
+            self.pipeline.reconfigure(running)
+        if self.telemetry is not None and running.telemetry.rates_hz != old.telemetry.rates_hz:
+            self.telemetry.set_rates(running.telemetry.rates_hz)
         if self.control is not None:
+            self.control.config = running.control
             self.control.reload_authorized_keys()
-        logging.getLogger().setLevel(new.log.level.upper())
-        self._event("config", f"reloaded {self.config_path}")
-        log.info("SIGHUP: reloaded %s", self.config_path)
+        logging.getLogger().setLevel(running.log.level.upper())
+        if kept:
+            needs = ", ".join(kept)
+            log.warning("SIGHUP: reloaded %s, but %s need a restart: kept the running values",
+                        self.config_path, needs)
+            self._event("config", f"reloaded {self.config_path}; need a restart, kept as they "
+                        f"were: {needs}", level="warning")
+        else:
+            self._event("config", f"reloaded {self.config_path}")
+            log.info("SIGHUP: reloaded %s", self.config_path)
 
 
 class _CpuMeter:
@@ -511,7 +524,11 @@ def _version() -> str:
 
 def config_for_run(args: argparse.Namespace) -> Config:
     """The config file plus the command line's overrides."""
-    config = load_config(args.config)
+    return with_overrides(load_config(args.config), **command_line_overrides(args))
+
+
+def command_line_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    """The config keys ``robotd run``'s options set, by section."""
     overrides: dict[str, dict[str, Any]] = {}
     if args.hal:
         # Another robot: its own camera too, unless --camera names one.
@@ -532,7 +549,7 @@ def config_for_run(args: argparse.Namespace) -> Config:
         overrides.setdefault("robot", {})["id"] = args.robot_id
     if args.log_level:
         overrides.setdefault("log", {})["level"] = args.log_level
-    return with_overrides(config, **overrides)
+    return overrides
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -544,7 +561,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     config = config_for_run(args)
     setup_logging(config.log.level)
     clock: Clock = SimClock() if args.fast else RealClock()
-    daemon = Daemon(config, clock=clock, max_ticks=args.ticks, config_path=args.config)
+    daemon = Daemon(config, clock=clock, max_ticks=args.ticks, config_path=args.config,
+                    overrides=command_line_overrides(args))
     daemon.install_signal_handlers()
     try:
         daemon.setup()

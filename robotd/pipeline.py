@@ -20,7 +20,7 @@ from robotd.tickstats import TickStats
 
 if TYPE_CHECKING:
     from robotd.asm.types import Brain, MotorCommand, Observation
-    from robotd.vision import Detection
+    from robotd.vision import Detection, ObjectExtractor
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,7 +39,7 @@ class Pipeline:
 
     def __init__(self, config: Config, hal: Hal, brain: Brain,
                  stats: TickStats | None = None) -> None:
-        from robotd.vision import LogicalSensors, ObjectExtractor
+        from robotd.vision import LogicalSensors
 
         self.config = config
         self.hal = hal
@@ -47,9 +47,7 @@ class Pipeline:
         self.stats = stats or TickStats()
         cam = hal.camera
         self.camera_model = PinholeCamera(cam.width_px, cam.height_px, cam.hfov_deg)
-        self.extractor = ObjectExtractor(config.vision, self.camera_model,
-                                         camera_height_mm=config.camera.height_mm,
-                                         tilt_deg=config.camera.tilt_deg)
+        self.extractor = self._extractor(config)
         self.sensors = LogicalSensors(config.filter, labels=tuple(config.vision.objects),
                                       camera=self.camera_model,
                                       camera_height_mm=config.camera.height_mm,
@@ -57,6 +55,22 @@ class Pipeline:
                                       head_forward_mm=config.vision.head_forward_mm)
         self.odometry = OdometryIntegrator(config.robot.wheel_base_mm)
         self._last_frame_seq = -1
+
+    def _extractor(self, config: Config) -> ObjectExtractor:
+        from robotd.vision import ObjectExtractor
+
+        return ObjectExtractor(config.vision, self.camera_model,
+                               camera_height_mm=config.camera.height_mm,
+                               tilt_deg=config.camera.tilt_deg)
+
+    def reconfigure(self, config: Config) -> None:
+        """A reloaded config: new colour ranges and mask clean-up from the next frame on.
+
+        The caller keeps what needs a restart as it was (:mod:`robotd.reload`).
+        """
+        if config.vision != self.config.vision:
+            self.extractor = self._extractor(config)
+        self.config = config
 
     def sense_and_decide(self, now_s: float, *, paused: bool = False) -> Sensed:
         """Read the devices, perceive, and let the brain choose (unless paused)."""

@@ -23,6 +23,7 @@ The topics are staggered (``asm`` and ``learn`` start half an interval after the
 from __future__ import annotations
 
 import collections
+import dataclasses
 import enum
 import logging
 from collections.abc import Mapping
@@ -155,11 +156,25 @@ class TelemetryPublisher:
             self._release_context()
             raise
         self._sock = sock
+        self._make_buckets()
+        return self._endpoint
+
+    def _make_buckets(self) -> None:
         for topic in TOPICS:
             rate_hz = float(self.config.rates_hz.get(topic, 0.0))
             capacity = max(1.0, min(rate_hz, float(EVENT_BURST_MAX))) if topic == "event" else 1.0
-            self._buckets[topic] = _Bucket(rate_hz, capacity, _INITIAL_TOKENS[topic])
-        return self._endpoint
+            old = self._buckets.get(topic)
+            tokens = _INITIAL_TOKENS[topic] if old is None else min(old.tokens, capacity)
+            bucket = _Bucket(rate_hz, capacity, tokens)
+            if old is not None:
+                bucket.last_s = old.last_s
+            self._buckets[topic] = bucket
+
+    def set_rates(self, rates_hz: Mapping[str, float]) -> None:
+        """New per-topic rates (a config reload), from the next message on."""
+        self.config = dataclasses.replace(self.config, rates_hz=dict(rates_hz))
+        if self._sock is not None:
+            self._make_buckets()
 
     @property
     def endpoint(self) -> str:

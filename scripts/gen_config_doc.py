@@ -24,8 +24,16 @@ robotd reads one TOML file: `--config F`, else `/etc/robotd/robotd.toml` if it e
 the built-in defaults below.  Every key is optional; a table given in part changes only the
 keys it names (`[vision.objects.box]` with `hue_min = 165` keeps the box's other values).
 Unknown keys, wrong types and values out of range are refused with one line naming the file,
-the key and the value (exit code 2); `SIGHUP` re-reads the file, and an invalid one is logged
-and ignored.  The example for a robot is `deploy/robotd.toml`.
+the key and the value (exit code 2).  The example for a robot is `deploy/robotd.toml`.
+
+`SIGHUP` re-reads the file (and applies the command line's options over it again, as at the
+start).  An invalid file is logged and ignored.  Of a valid one, these keys take effect at
+once: all of `[tick]` and `[log]`, `[run] episode_timeout_s`, `[telemetry] rates_hz`,
+`[control] authorized_keys_dir`, and `[vision]`'s colour ranges (`objects`, for the same
+labels), `cleanup` and `open_kernel_px`.  Every other key needs a restart (open devices and
+sockets; tables learned in the running state and action spaces): a changed one keeps its
+running value, and the reload names it in a warning and a `config` event
+(`robotd/reload.py`).
 
 This page is generated from `robotd/config.py` by `scripts/gen_config_doc.py` (a test checks
 that it is up to date); the modules that use a section document what its values do.

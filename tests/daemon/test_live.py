@@ -145,3 +145,28 @@ def test_save_and_export_over_the_control_socket(tmp_path: Path) -> None:
     assert saved["ok"]
     assert exported["ok"] and exported["file"][:4] == (daemon.state_dir / "tables.rbt"
                                                        ).read_bytes()[:4]
+
+
+def test_sighup_applies_colour_ranges_and_rates_and_names_what_needs_a_restart(
+        tmp_path: Path) -> None:
+    config = tmp_path / "robotd.toml"
+    config.write_text("[log]\nlevel = \"info\"\n")
+    blind = "".join(f"[vision.objects.{label}]\nhue_min = 0\nhue_max = 179\nsat_min = 255\n"
+                    f"val_min = 255\nmin_area_px = 100000\n" for label in
+                    ("box", "goal", "charger"))
+    with running_daemon(tmp_path, config=config) as daemon:
+        before = [m for t, m in collect(daemon.telemetry, 3.0) if t == "perception"]
+        config.write_text(blind + "[telemetry]\nrates_hz = {health = 1.0, perception = 2.0, "
+                          "asm = 0.0, learn = 0.0, event = 20.0}\n"
+                          "[filter]\nbearing_state_edges_deg = [10.0, 30.0]\n")
+        daemon.process.send_signal(signal.SIGHUP)
+        time.sleep(1.0)
+        after = collect(daemon.telemetry, 3.0)
+        assert daemon.stop()[0] == 0
+        _, err = daemon.process.communicate()
+    assert any(m["detections"] for m in before)  # the default ranges see the box and goal
+    perception = [m for t, m in after if t == "perception"]
+    assert perception and not any(m["detections"] for m in perception)  # the new ranges
+    assert len(perception) <= 8  # 2 Hz now, not 5 Hz
+    assert not [t for t, _ in after if t == "asm"]  # rate 0: off
+    assert "need a restart" in err and "[filter] bearing_state_edges_deg" in err
