@@ -33,7 +33,7 @@ STATE_FORMAT = "robotd.learn/1"
 def check_number(name: str, value: object, ok: Callable[[float], bool], expected: str) -> float:
     """``value`` as a float if it is a real number and ``ok(value)``, else a LearnError."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise LearnError(f"{name} = {value!r}: must be a number {expected}")
+        raise LearnError(f"{name} = {value!r}: must be a real number, {expected}")
     number = float(value)
     if not ok(number):  # NaN fails every range test, so it lands here too
         raise LearnError(f"{name} = {value!r}: must be {expected}")
@@ -150,13 +150,17 @@ class TabularLearner:
             reward = check_number("reward", reward, math.isfinite, "finite")
         elif not math.isfinite(reward):
             raise LearnError(f"reward = {reward!r}: must be finite")
-        try:
-            self._learn(state, action, reward, next_state, bool(done))
+        if type(done) is not bool:  # an int or a numpy bool from an environment, say
+            done = _check_done(done)  # type: ignore[unreachable]
+        try:  # before anything changes: a refused step must leave the learner as it was
+            hash(state)
+            hash(next_state)
         except TypeError:
             for which, value in (("state", state), ("next_state", next_state)):
                 if not isinstance(value, Hashable) or _unhashable(value):
                     raise LearnError(f"{which} {value!r} is not hashable") from None
             raise
+        self._learn(state, action, reward, next_state, done)
         self.n_steps += 1
 
     def _check_action(self, action: object) -> int:
@@ -306,6 +310,20 @@ class TabularLearner:
     def __repr__(self) -> str:
         params = ", ".join(f"{key}={value!r}" for key, value in self.params().items())
         return f"{type(self).__name__}(n_actions={self.n_actions}, {params})"
+
+
+def _check_done(done: object) -> bool:
+    """``done`` as a bool: a bool, or a numpy bool (what an environment may return)."""
+    if isinstance(done, int) and done in (0, 1):
+        return bool(done)
+    try:
+        import numpy as np
+
+        if isinstance(done, np.bool_):
+            return bool(done)
+    except ImportError:  # pragma: no cover - numpy is a dependency
+        pass
+    raise LearnError(f"done = {done!r}: must be a bool")
 
 
 def _unhashable(value: object) -> bool:

@@ -100,7 +100,9 @@ class SPQL(TabularLearner):
         self.reward_threshold = check_number("reward_threshold", reward_threshold,
                                              math.isfinite, "finite")
         self.max_ltm_edges = check_int("max_ltm_edges", max_ltm_edges, 1)
-        self.reliability_weighted = bool(reliability_weighted)
+        if not isinstance(reliability_weighted, bool):
+            raise LearnError(f"reliability_weighted = {reliability_weighted!r}: must be a bool")
+        self.reliability_weighted = reliability_weighted
         self.min_boost = check_number("min_boost", min_boost, lambda x: 0 < x < 1, "in (0, 1)")
         self.ltm = LTM(self.max_ltm_edges)
         self.rewards = EntryRewards()

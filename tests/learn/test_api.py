@@ -139,6 +139,7 @@ def test_bad_parameters_are_clear_errors(cls, kwargs, fragment):
     ({"max_ltm_edges": 0}, "max_ltm_edges"),
     ({"min_boost": 0.0}, "min_boost"),
     ({"reward_threshold": math.nan}, "reward_threshold"),
+    ({"reliability_weighted": "no"}, "reliability_weighted = 'no': must be a bool"),
 ])
 def test_bad_spql_parameters(kwargs, fragment):
     with pytest.raises(LearnError, match=fragment):
@@ -163,17 +164,30 @@ def test_bad_planning_steps():
     (("s", 1, None, "t", False), "reward"),
     ((["s"], 1, 0.0, "t", False), "state ['s'] is not hashable"),
     (("s", 1, 0.0, {"t": 1}, False), "next_state {'t': 1} is not hashable"),
+    # terminal: next_state is never looked up, but a refused step must still change nothing
+    (("s", 1, 0.0, ["x"], True), "next_state ['x'] is not hashable"),
+    (("s", 1, 0.0, np.array([1, 2]), True), "is not hashable"),
+    (("s", 1, 0.0, "t", "no"), "done = 'no': must be a bool"),
+    (("s", 1, 0.0, "t", None), "done = None"),
 ])
 def test_bad_steps_are_clear_errors_and_change_nothing(cls, step, fragment):
-    agent = cls(n_actions=4, seed=0)
+    agent = cls(n_actions=4, seed=0, **({"max_ltm_edges": 3} if cls is SPQL else {}))
     agent.update("s", 0, 1.0, "t", True)
     before = agent.state_dict()
     with pytest.raises(LearnError) as info:
         agent.update(*step)
     assert fragment in str(info.value)
-    after = agent.state_dict()
-    assert after["q"] == before["q"]
-    assert after.get("ltm") == before.get("ltm")
+    assert agent.state_dict() == before
+    for i in range(6):  # and it goes on learning (and saving) as before
+        agent.update(i, 1, 0.0, i + 1, False)
+    agent.state_dict()
+
+
+def test_done_may_be_an_int_or_a_numpy_bool():
+    agent = QLearning(n_actions=2, alpha=1.0)
+    agent.update("s", 0, 1.0, "t", 1)
+    agent.update("s", 1, 1.0, "t", np.bool_(True))
+    assert agent.q_values("s") == [1.0, 1.0]
 
 
 def test_unhashable_state_in_act():
