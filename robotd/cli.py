@@ -127,12 +127,15 @@ def _add_tables_command(tables: argparse.ArgumentParser) -> None:
     inspect.set_defaults(handler=_handler("robotd.persist.cli:cmd_inspect"))
     export = tables_sub.add_parser("export", help="a consistent copy of a robot's tables")
     export.add_argument("--state-dir", metavar="D", required=True)
-    export.add_argument("-o", "--output", metavar="FILE", required=True)
+    export.add_argument("-o", "--output", metavar="FILE", required=True,
+                        help="where the copy goes (- for standard output)")
+    export.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     export.set_defaults(handler=_handler("robotd.persist.cli:cmd_export"))
     imp = tables_sub.add_parser("import", help="load another robot's tables")
     imp.add_argument("file", metavar="FILE")
     imp.add_argument("--state-dir", metavar="D", required=True)
-    imp.add_argument("--mode", choices=("replace", "merge"), default="merge")
+    imp.add_argument("--mode", choices=("replace", "merge"), required=True,
+                     help="replace D's tables by FILE's, or add FILE's experience to them")
     _add_config_args(imp)
     imp.set_defaults(handler=_handler("robotd.persist.cli:cmd_import"))
     diff = tables_sub.add_parser("diff", help="what differs between two tables files")

@@ -34,7 +34,7 @@ def test_usage_errors_exit_2_with_one_line(capsys: pytest.CaptureFixture[str]) -
 @pytest.mark.parametrize("command", [
     ["run"], ["watch"], ["record", "f"], ["replay", "f"], ["hal", "check"], ["plan", "show"],
     ["tables", "inspect", "f"], ["tables", "export", "--state-dir", "d", "-o", "f"],
-    ["tables", "import", "f", "--state-dir", "d"], ["tables", "diff", "a", "b"],
+    ["tables", "import", "f", "--state-dir", "d", "--mode", "merge"], ["tables", "diff", "a", "b"],
     ["experiment", "pbig"], ["experiment", "plan"], ["vision", "detect", "i"],
     ["vision", "inspect", "i", "-o", "o.png"], ["bench"],
 ])

@@ -119,7 +119,8 @@ def test_tables_commands_use_msgpack_only(which: str, state_dir: Path, tmp_path:
         "diff": ["tables", "diff", tables, tables],
         "export": ["tables", "export", "--state-dir", str(state_dir),
                    "-o", str(tmp_path / "copy.rbt")],
-        "import": ["tables", "import", tables, "--state-dir", str(tmp_path / "other")],
+        "import": ["tables", "import", tables, "--state-dir", str(tmp_path / "other"),
+                   "--mode", "merge"],
     }[which]
     loaded, result = _command(tmp_path, subprocess_env, *argv)
     assert result.returncode == 0, result.stderr

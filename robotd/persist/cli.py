@@ -93,7 +93,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 def cmd_export(args: argparse.Namespace) -> int:
     """Copy a robot's newest intact tables to a file, also while its daemon runs."""
-    result = export_tables(args.state_dir, args.output)
+    result = export_tables(args.state_dir, args.output, force=args.force)
     header = result.file.header
     if result.from_backup:
         print("robotd: warning: the current tables file is damaged; exported the previous "

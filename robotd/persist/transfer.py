@@ -35,15 +35,25 @@ class ExportResult:
     from_backup: bool  # the current file was damaged; the previous generation was exported
 
 
-def export_tables(state_dir: str | os.PathLike[str], output: str) -> ExportResult:
+def export_tables(state_dir: str | os.PathLike[str], output: str, *,
+                  force: bool = False) -> ExportResult:
     """Copy the newest intact tables of ``state_dir`` to ``output`` (``-``: standard output).
 
     Works while the daemon runs: it reads without locking or moving anything, and a file
-    opened at any moment is one whole generation.  The copy is written atomically.
+    opened at any moment is one whole generation.  The copy is written atomically.  An
+    existing ``output`` is overwritten only with ``force``, and never one of the state
+    directory's own files (its ``tables.rbt.prev`` is the generation to fall back on).
     """
     store = TableStore(state_dir)
     if not store.state_dir.is_dir():
         raise TableError(f"{store.state_dir}: no such state directory")
+    if output != "-":
+        target = Path(output)
+        if target.resolve().parent == store.state_dir.resolve():
+            raise TableError(f"{output}: is in the state directory {store.state_dir}; the "
+                             "daemon's files there are its own (export to another folder)")
+        if target.exists() and not target.is_dir() and not force:
+            raise TableError(f"{output}: exists; give --force to overwrite it")
     loaded, data, from_backup = store.read_current()  # the very bytes that were verified
     if output == "-":
         sys.stdout.buffer.write(data)
@@ -62,12 +72,22 @@ def export_tables(state_dir: str | os.PathLike[str], output: str) -> ExportResul
 def _refuse_second_merge(current: TableFile, incoming: TableFile,
                          path: str | os.PathLike[str]) -> None:
     # Merging the same experience twice would count every one of its visits twice.
+    name = os.fspath(path)
+    if incoming.header.created_s == current.header.created_s:
+        # One lineage (the store keeps ``created_s`` from save to save): an earlier or later
+        # generation of these very tables, or this one, holds the same experience.
+        raise TableError(f"{name}: is generation {incoming.header.generation} of the tables "
+                         f"in {current.source} themselves (now at generation "
+                         f"{current.header.generation}); merging would count their "
+                         "experience twice (--mode replace goes back to it)")
     for entry in current.tables.history:
-        if (entry.get("op") == "merge" and entry.get("robot") == incoming.tables.robot_id
+        if (entry.get("op") in ("merge", "replace")
+                and entry.get("robot") == incoming.tables.robot_id
                 and entry.get("generation") == incoming.header.generation
                 and entry.get("saved_s") == incoming.header.saved_s):
-            raise TableError(f"{os.fspath(path)}: generation {incoming.header.generation} of "
-                             f"robot {incoming.tables.robot_id!r} is already merged into "
+            how = "merged into" if entry.get("op") == "merge" else "the base of"
+            raise TableError(f"{name}: generation {incoming.header.generation} of "
+                             f"robot {incoming.tables.robot_id!r} is already {how} "
                              f"{current.source}; merging it again would count its "
                              "experience twice")
 

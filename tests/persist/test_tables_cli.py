@@ -114,7 +114,7 @@ def test_a_standalone_file_imports_into_a_robot(tmp_path: Path,
     size = write_tables_file(tmp_path / "learned.rbt", make_tables(5, robot_id="sim"))
     assert size == os.path.getsize(tmp_path / "learned.rbt")
     code, _, _ = _run(capsys, "tables", "import", str(tmp_path / "learned.rbt"), "--state-dir",
-                      str(tmp_path / "robot"), "--config", _config(tmp_path))
+                      str(tmp_path / "robot"), "--mode", "merge", "--config", _config(tmp_path))
     assert code == 0
     assert loaded(TableStore(tmp_path / "robot").load()).tables.tables == plain(
         make_tables(5).tables)
@@ -163,7 +163,7 @@ def test_import_refuses_a_newer_format(
     newer = tmp_path / "newer.rbt"
     newer.write_bytes(rewrite_header((robot_a / "tables.rbt").read_bytes(), version=2))
     code, _, err = _run(capsys, "tables", "import", str(newer), "--state-dir", str(robot_a),
-                        "--config", _config(tmp_path))
+                        "--mode", "replace", "--config", _config(tmp_path))
     assert code == 2 and "format version 2 is newer than this robotd reads" in err
 
 
@@ -175,7 +175,7 @@ def test_import_is_refused_while_a_daemon_holds_the_state_dir(
     with TableStore(robot_a) as daemon_store:
         daemon_store.lock()
         code, _, err = _run(capsys, "tables", "import", str(export), "--state-dir",
-                            str(robot_a), "--config", _config(tmp_path))
+                            str(robot_a), "--mode", "merge", "--config", _config(tmp_path))
     assert code == 2 and "in use by another robotd process" in err
 
 
@@ -224,7 +224,7 @@ def test_bad_files_are_one_line_and_exit_2(
     argv = {"inspect": ["tables", "inspect", str(bad)],
             "diff": ["tables", "diff", str(robot_a / "tables.rbt"), str(bad)],
             "import": ["tables", "import", str(bad), "--state-dir", str(robot_a),
-                       "--config", _config(tmp_path)]}[command]
+                       "--mode", "merge", "--config", _config(tmp_path)]}[command]
     before = sorted(os.listdir(robot_a))
     code, out, err = _run(capsys, *argv)
     assert code == 2 and out == ""
@@ -237,9 +237,50 @@ def test_export_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> No
     code, _, err = _run(capsys, "tables", "export", "--state-dir", str(tmp_path / "none"),
                         "-o", str(tmp_path / "x.rbt"))
     assert code == 2 and "no such state directory" in err
+    (tmp_path / "out").mkdir()
     code, _, err = _run(capsys, "tables", "export", "--state-dir", str(tmp_path),
-                        "-o", str(tmp_path / "x.rbt"))
+                        "-o", str(tmp_path / "out" / "x.rbt"))
     assert code == 2 and "no tables file" in err
+
+
+def test_export_never_overwrites_the_state_dirs_files_nor_a_file_without_force(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    prev = robot_a / "tables.rbt.prev"
+    prev.write_bytes((robot_a / "tables.rbt").read_bytes())
+    before = {p.name: p.read_bytes() for p in robot_a.iterdir() if p.is_file()}
+    for target in (prev, robot_a / "tables.rbt", robot_a / "copy.rbt"):
+        code, _, err = _run(capsys, "tables", "export", "--state-dir", str(robot_a),
+                            "-o", str(target), "--force")
+        assert code == 2 and "is in the state directory" in err
+    assert {p.name: p.read_bytes() for p in robot_a.iterdir() if p.is_file()} == before
+    out = tmp_path / "copy.rbt"
+    out.write_bytes(b"mine")
+    code, _, err = _run(capsys, "tables", "export", "--state-dir", str(robot_a), "-o", str(out))
+    assert code == 2 and "exists; give --force" in err and out.read_bytes() == b"mine"
+    code, _, _ = _run(capsys, "tables", "export", "--state-dir", str(robot_a), "-o", str(out),
+                      "--force")
+    assert code == 0 and out.read_bytes() == (robot_a / "tables.rbt").read_bytes()
+
+
+def test_merging_a_robots_own_tables_back_is_refused(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    own = tmp_path / "own.rbt"
+    assert _run(capsys, "tables", "export", "--state-dir", str(robot_a), "-o", str(own))[0] == 0
+    before = (robot_a / "tables.rbt").read_bytes()
+    for source in (own, robot_a / "tables.rbt"):
+        code, _, err = _run(capsys, "tables", "import", str(source), "--state-dir",
+                            str(robot_a), "--mode", "merge", "--config", _config(tmp_path))
+        assert code == 2 and "count their experience twice" in err
+    assert (robot_a / "tables.rbt").read_bytes() == before
+    other = tmp_path / "other"  # a second robot that took these tables as its own
+    assert _run(capsys, "tables", "import", str(own), "--state-dir", str(other), "--mode",
+                "replace", "--config", _config(tmp_path))[0] == 0
+    code, _, err = _run(capsys, "tables", "import", str(own), "--state-dir", str(other),
+                        "--mode", "merge", "--config", _config(tmp_path))
+    assert code == 2 and "already the base of" in err
+    with pytest.raises(SystemExit) as info:  # no default: replace and merge differ too much
+        _run(capsys, "tables", "import", str(own), "--state-dir", str(robot_a))
+    assert info.value.code == 2 and "required: --mode" in capsys.readouterr().err
 
 
 def test_the_command_line_starts_light_and_fails_cleanly(robot_a: Path, tmp_path: Path) -> None:
