@@ -1,37 +1,21 @@
 """``robotd bench --plot OUT.png``: the tick-time distribution and the learning curves.
 
 matplotlib is the optional ``plot`` extra (``pip install 'robotd[plot]'``, Debian's
-python3-matplotlib); :func:`check_plot_path` says so before a long run starts, not after.
+python3-matplotlib); :func:`robotd.plotpath.check_plot_path` says so before a long run
+starts, not after.
 Drawn without a display (the Agg backend), from the report document alone.
 """
 
 from __future__ import annotations
 
-import importlib.util
-import os
 from pathlib import Path
 from typing import Any
 
 from robotd.bench.procfs import BenchError
 from robotd.bench.tick import TARGET_P50_MS, TARGET_P99_MS
+from robotd.plotpath import check_plot_path
 
-
-def check_plot_path(path: str) -> Path:
-    """The output path, checked (PNG, folder exists and is writable, matplotlib present)."""
-    out = Path(path)
-    if out.suffix.lower() != ".png":
-        raise BenchError(f"--plot {path}: the plot is a PNG; give a file name ending in .png")
-    folder = out.parent if str(out.parent) else Path(".")
-    if not folder.is_dir():
-        raise BenchError(f"--plot {path}: no folder {folder}")
-    if not os.access(folder, os.W_OK):
-        raise BenchError(f"--plot {path}: cannot write in {folder}")
-    if out.is_dir():
-        raise BenchError(f"--plot {path}: is a folder")
-    if importlib.util.find_spec("matplotlib") is None:
-        raise BenchError("--plot needs matplotlib: pip install 'robotd[plot]' "
-                         "(on Debian: apt install python3-matplotlib)")
-    return out
+__all__ = ["check_plot_path", "write_plot"]
 
 
 def _tick_axes(ax: Any, tick: dict[str, Any] | None) -> None:

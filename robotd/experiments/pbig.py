@@ -28,6 +28,7 @@ from robotd.errors import UsageError
 from robotd.experiments.episodes import EpisodeResult, SimRunner
 from robotd.experiments.progress import Progress
 from robotd.experiments.seeds import run_seeds
+from robotd.plotpath import check_output_file, check_plot_path
 
 TRIAL_TIMEOUT_S = 300.0  # a learning trial's time limit (simulated)
 EVAL_TIMEOUT_S = 120.0
@@ -170,18 +171,18 @@ def run_experiment(config: Config, *, learner: str, trials: int, starts: int, se
 
 
 def _plot(report: dict[str, Any], path: str) -> None:
-    try:
-        import matplotlib
+    import matplotlib  # checked by check_plot_path before the run
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        raise UsageError("--plot needs matplotlib (pip install 'robotd[plot]')") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
+
     curve = report["learning_curve"]
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot([c["trial"] for c in curve], [c["total_steps"] for c in curve], marker="o",
             label=report["learner"])
     ax.set_xlabel("trial")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("primitive steps of the learned patterns")
     ax.set_title("PBIG: learning the action patterns")
     ax.legend()
@@ -213,6 +214,17 @@ def cmd_pbig(args: argparse.Namespace) -> int:
         raise UsageError("--no-learn needs --tables FILE (or --learner hand)")
     if args.tables is not None and not Path(args.tables).is_file():
         raise UsageError(f"{args.tables}: no such tables file")
+    if args.starts > 2:
+        raise UsageError(f"--starts must be 1 or 2 (the initial positions of Fig. 9), got "
+                         f"{args.starts}")
+    # What is written at the end is checked now: a long run must not be lost to a typo.
+    if args.plot:
+        check_plot_path(args.plot)
+    if args.save_tables is not None:
+        if args.seeds > 1:
+            raise UsageError("--save-tables keeps one robot's tables: give it with one seed "
+                             f"(--seeds 1), not {args.seeds}")
+        check_output_file("--save-tables", args.save_tables)
     config = load_config(args.config)
     progress = Progress(args.seeds, f"pbig/{args.learner}")
     report = run_experiment(config, learner=args.learner, trials=args.trials,

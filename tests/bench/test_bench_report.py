@@ -12,9 +12,9 @@ import pytest
 
 from robotd.bench import report
 from robotd.bench.plot import check_plot_path, write_plot
-from robotd.bench.procfs import BenchError
 from robotd.bench.progress import BenchProgress
 from robotd.bench.tick import HISTOGRAM_EDGES_MS, histogram, percentile, summary_ms
+from robotd.errors import UsageError
 
 
 def _document(sections: dict[str, Any]) -> dict[str, Any]:
@@ -173,12 +173,14 @@ def test_percentiles_summaries_and_histograms() -> None:
 
 
 def test_plot_path_is_checked_before_the_run(tmp_path: Path) -> None:
-    with pytest.raises(BenchError, match="PNG"):
+    with pytest.raises(UsageError, match="PNG"):
         check_plot_path(str(tmp_path / "out.txt"))
-    with pytest.raises(BenchError, match="no folder"):
+    with pytest.raises(UsageError, match="PNG"):
+        check_plot_path(str(tmp_path / ".png"))  # no name ("--plot ./" would write ./.png)
+    with pytest.raises(UsageError, match="no folder"):
         check_plot_path(str(tmp_path / "missing" / "out.png"))
     (tmp_path / "dir.png").mkdir()
-    with pytest.raises(BenchError, match="is a folder"):
+    with pytest.raises(UsageError, match="is a folder"):
         check_plot_path(str(tmp_path / "dir.png"))
 
 

@@ -31,6 +31,12 @@ def small_config(tmp_path: Path) -> Path:
     (["--no-learn"], "--no-learn needs --tables FILE"),
     (["--tables", "/nonexistent.rbt"], "no such tables file"),
     (["--learner", "sarsa"], "invalid choice"),
+    (["--starts", "3"], "--starts must be 1 or 2"),
+    # what a run writes at its end is checked before it starts
+    (["--plot", "/nonexistent/dir/x.png"], "no folder /nonexistent/dir"),
+    (["--plot", "x.txt"], "the plot is a PNG"),
+    (["--save-tables", "/nonexistent/dir/x.rbt"], "no folder /nonexistent/dir"),
+    (["--save-tables", "x.rbt", "--seeds", "2"], "--save-tables keeps one robot's tables"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(args: list[str], message: str) -> None:
     result = robotd("experiment", "pbig", *args, timeout=60)
