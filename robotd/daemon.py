@@ -366,6 +366,8 @@ class Daemon:
             tel.publish("perception", self.pipeline.sensors.telemetry(detections), now_s)
         if tel.due("asm", now_s) or tel.due("learn", now_s):
             fields = self.brain.telemetry()
+            if self.paused:  # the wheels are stopped: say so, not what the brain last chose
+                fields["asm"].update(status="paused", primitive="stop")
             for topic in ("asm", "learn"):
                 if tel.due(topic, now_s):
                     tel.publish(topic, fields[topic], now_s)

@@ -118,7 +118,7 @@ class AsmFields(TypedDict):
     action_pattern: str | None  # the running action pattern
     primitive: str | None  # the primitive motor action of this tick
     exploring: NotRequired[bool]  # a pattern runs that no DBM chose
-    status: NotRequired[str]  # idle, running, reached, gave_up
+    status: NotRequired[str]  # idle, running, reached, gave_up; paused (a control pause)
     pf: NotRequired[dict[str, float]]  # active perception filters -> value
     tick: NotRequired[int]
 

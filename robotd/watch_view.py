@@ -138,10 +138,18 @@ def _total(message: dict[str, Any], key: str, spec: str) -> str:
     return _num(sum(numbers), spec)
 
 
+_CONTROL = dict.fromkeys([*range(32), 127], "?")
+
+
+def _printable(text: str) -> str:
+    """``text`` with control characters (a newline, an escape sequence) made harmless."""
+    return text.translate(_CONTROL)
+
+
 def plain_line(topic: str, recv_t: float, message: dict[str, Any]) -> str:
     """``HH:MM:SS.mmm ROBOT TOPIC digest``: one line per message."""
     stamp = time.strftime("%H:%M:%S", time.localtime(recv_t)) + f".{int(recv_t % 1 * 1000):03d}"
-    return f"{stamp} {message.get('robot', '?')} {topic} {summary(topic, message)}"
+    return _printable(f"{stamp} {message.get('robot', '?')} {topic} {summary(topic, message)}")
 
 
 @dataclass
@@ -175,9 +183,14 @@ class FleetView:
         seq = _get(message, "seq", int)
         if seq is not None:
             last = state.last_seq.get(topic)
-            if last is not None and seq > last + 1:
+            if last is not None and seq <= last:
+                # The daemon restarted (its sequences start again): what the row shows of the
+                # old run (its last event, "stopped", say) is not the robot's state any more.
+                state.latest = {topic: message}
+                state.last_seq = {}
+            elif last is not None and seq > last + 1:
                 state.lost += seq - last - 1
-            state.last_seq[topic] = seq  # a lower seq: the daemon restarted, start again
+            state.last_seq[topic] = seq
 
     def rows(self, now_s: float) -> list[tuple[str, ...]]:
         """The table's rows, robots sorted by id."""
@@ -188,7 +201,7 @@ class FleetView:
             event = state.latest.get("event")
             age_s = now_s - state.last_rx_s
             mode = str(health.get("mode", "?")) + (" paused" if health.get("paused") else "")
-            rows.append((
+            rows.append(tuple(_printable(cell) for cell in (
                 robot,
                 f"{age_s:.1f}s" + (" STALE" if age_s > STALE_AFTER_S else ""),
                 _num(_get(health, "rate_hz", (int, float)), ".1f", " Hz"),
@@ -200,7 +213,7 @@ class FleetView:
                 str(state.lost),
                 _faults(health) if health else "?",
                 f"{event.get('kind', '?')}: {event.get('message', '')}" if event else "-",
-            ))
+            )))
         return rows
 
     def render(self, now_s: float, *, width: int | None = None) -> str:

@@ -170,3 +170,14 @@ def test_sighup_applies_colour_ranges_and_rates_and_names_what_needs_a_restart(
     assert len(perception) <= 8  # 2 Hz now, not 5 Hz
     assert not [t for t, _ in after if t == "asm"]  # rate 0: off
     assert "need a restart" in err and "[filter] bearing_state_edges_deg" in err
+
+
+def test_a_paused_robot_says_so_on_the_asm_topic(tmp_path: Path) -> None:
+    with running_daemon(tmp_path) as daemon:
+        running = [m for t, m in collect(daemon.telemetry, 1.5) if t == "asm"]
+        assert request(daemon.control, {"cmd": "pause"})["ok"]
+        paused = [m for t, m in collect(daemon.telemetry, 2.0) if t == "asm"]
+        assert daemon.stop()[0] == 0
+    assert running and all(m["status"] != "paused" for m in running)
+    assert paused and all(m["status"] == "paused" and m["primitive"] == "stop"
+                          for m in paused)

@@ -310,3 +310,20 @@ def test_ctrl_c_ends_watch_cleanly(publisher, clock):
             proc.communicate()
     assert proc.returncode == 0, err
     assert err == "" and " asm task push_box" in out
+
+
+def test_the_fleet_table_forgets_a_restarted_daemons_old_run_and_cleans_control_chars():
+    view = FleetView()
+    for seq in (40, 41):
+        view.update("asm", {"robot": "r1", "seq": seq, **example_fields("asm")}, now_s=1.0)
+        view.update("health", {"robot": "r1", "seq": seq, **example_fields("health")}, now_s=1.0)
+    view.update("event", {"robot": "r1", "seq": 9, **example_fields("event"),
+                          "kind": "stopped", "message": "robotd stopped\n\x1b[2J"}, now_s=1.0)
+    row = view.rows(now_s=1.0)[0]
+    assert row[-1] == "stopped: robotd stopped??[2J"  # one line, no escape sequence
+    view.update("health", {"robot": "r1", "seq": 1, **example_fields("health")}, now_s=2.0)
+    assert view.rows(now_s=2.0)[0][-1] == "-"  # restarted: the old run's last event is gone
+    view.update("health", {"robot": "r1", "seq": 2, **example_fields("health")}, now_s=3.0)
+    view.update("asm", {"robot": "r1", "seq": 0, **example_fields("asm")}, now_s=3.0)
+    row = view.rows(now_s=3.0)[0]
+    assert row[3] == "push_box" and row[8] == "0"  # nothing counted lost across the restart
