@@ -289,7 +289,8 @@ class ControlServer:
 
     def _dispatch(self, raw: bytes, user: str) -> dict[str, Any]:
         try:
-            request = msgpack.unpackb(raw, raw=False)
+            # Any key type: ``{1: 2}`` is msgpack, only not a request ("'cmd' missing").
+            request = msgpack.unpackb(raw, raw=False, strict_map_key=False)
         except Exception as exc:  # msgpack raises many types, RecursionError on deep nesting
             return _error(f"request is not msgpack ({type(exc).__name__})")
         if not isinstance(request, dict):
@@ -308,7 +309,8 @@ class ControlServer:
         spec = self._params.get(cmd)
         if spec is None:
             known = ", ".join(sorted(self._params))
-            return _error(f"unknown command {cmd[:40]!r} (known: {known})", **extra)
+            return _error(f"unknown command {cmd[:40]!r} (known: {known})", cmd=cmd[:40],
+                          **extra)
         extra["cmd"] = cmd
         problem = _check_fields(cmd, spec, request)
         if problem:

@@ -121,6 +121,8 @@ def test_invalid_requests_get_error_replies(served, message, error):
     assert reply["ok"] is False
     assert error in reply["error"]
     assert "\n" not in reply["error"]
+    if isinstance(message.get("cmd"), str):  # the command it named is echoed, known or not
+        assert reply["cmd"] == message["cmd"]
 
 
 @pytest.mark.parametrize(("frames", "error"), [
@@ -129,7 +131,7 @@ def test_invalid_requests_get_error_replies(served, message, error):
     ([b""], "not msgpack"),
     ([msgpack.packb([1, 2, 3])], "must be a map, got list"),
     ([msgpack.packb("status")], "must be a map, got str"),
-    ([msgpack.packb({1: 2})], "not msgpack"),  # msgpack refuses int keys by default
+    ([msgpack.packb({1: 2})], "'cmd' missing"),  # msgpack, with an int key: not a request
     ([b"", b"a", b"b"], "one msgpack frame, got 2"),
     ([b"x", b"y", b"z"], "one msgpack frame, got 3"),
     ([msgpack.packb({"cmd": "status", "id": [1]})], "'id' must be an integer"),
