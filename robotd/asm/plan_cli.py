@@ -150,5 +150,9 @@ def cmd_plan_show(args: argparse.Namespace) -> int:
         except (TypeError, ValueError) as exc:
             raise TableError(f"{source}: a DBM tree cannot be read: {exc}") from None
         title = f"plan learned ({source})"
+        # A robot loading these tables keeps the config's tree where they have none: say so.
+        missing = [s.name for s in plan.sbms if s.name not in trees]
+        if missing:
+            title += f"; {', '.join(missing)} from the config (not in the tables)"
     print(plan_dot(plan, title=title) if args.dot else plan_text(plan, title=title))
     return 0

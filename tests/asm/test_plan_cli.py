@@ -125,3 +125,14 @@ def test_plan_show_imports_neither_numpy_nor_opencv(tmp_path: Path) -> None:
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             check=False)
     assert result.returncode == 0, result.stderr
+
+
+def test_an_sbm_the_tables_have_no_tree_for_is_named_as_the_configs(tmp_path: Path,
+                                                                    capsys) -> None:
+    path = tmp_path / "box-only.rbt"
+    write_tables_file(path, TableSet({}, {"box-pushing": LEARNED["box-pushing"]}, {"x": 1},
+                                     robot_id="r"))
+    code, out, _ = run(["plan", "show", "--tables", str(path)], capsys)  # designed config
+    assert code == 0
+    assert out.splitlines()[0].endswith(
+        "; battery-charging from the config (not in the tables)")
