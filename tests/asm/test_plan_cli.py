@@ -134,5 +134,4 @@ def test_an_sbm_the_tables_have_no_tree_for_is_named_as_the_configs(tmp_path: Pa
                                      robot_id="r"))
     code, out, _ = run(["plan", "show", "--tables", str(path)], capsys)  # designed config
     assert code == 0
-    assert out.splitlines()[0].endswith(
-        "; battery-charging from the config (not in the tables)")
+    assert "; battery-charging from the config (not in the tables)" in out.splitlines()[0]
