@@ -150,6 +150,16 @@ class Daemon:
         tmp.write_text(json.dumps(info) + "\n")
         tmp.replace(state_dir / "endpoints.json")
 
+    def _remove_endpoints(self) -> None:
+        # A stopped daemon has no endpoints: a client must not read a dead pid's ports.
+        assert self.store is not None
+        path = self.store.state_dir / "endpoints.json"
+        try:
+            if json.loads(path.read_text()).get("pid") == os.getpid():
+                path.unlink()
+        except (OSError, ValueError, AttributeError):
+            pass  # not ours, or not there: leave it
+
     def close(self) -> None:
         """Stop the wheels, save, say goodbye and release everything.  Idempotent."""
         if self._closed:
@@ -175,6 +185,7 @@ class Daemon:
             # A moment for the last events (stopped, saved) to leave; LINGER is 0 otherwise.
             closers.append(lambda: telemetry.close(linger_s=0.2))
         if self.store is not None:
+            closers.append(self._remove_endpoints)  # before the lock goes, with it
             closers.append(self.store.close)
         for closer in closers:
             try:

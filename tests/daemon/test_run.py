@@ -29,6 +29,7 @@ def test_fast_run_exits_0_after_n_ticks_and_saves_what_it_learned(tmp_path: Path
     assert set(tables.plan) == {"box-pushing", "battery-charging"}
     learned = sum(len(t["q"]) for name, t in tables.tables.items() if name != "plan")
     assert learned > 0  # 60 s of simulated learning leaves some tuples
+    assert not (tmp_path / "state" / "endpoints.json").exists()  # no ports of a dead pid
 
 
 def test_a_second_run_starts_from_the_saved_tables(tmp_path: Path) -> None:
