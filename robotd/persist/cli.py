@@ -152,12 +152,17 @@ def _describe_learner(name: str, change: Mapping[str, Any]) -> list[str]:
 
 
 def cmd_diff(args: argparse.Namespace) -> int:
-    """What differs between two tables files (exit 0 whether or not they differ)."""
+    """What differs between two tables files.
+
+    Exit 0 if the learned tables are identical, 1 if they differ, 2 on trouble (diff(1)'s
+    convention, for scripts).
+    """
     file_a, file_b = read_file(args.a), read_file(args.b)
     result = diff_tables(file_a.tables, file_b.tables)
+    code = 0 if result["identical"] else 1
     if args.json:
         _print_json({"a": args.a, "b": args.b, **result})
-        return 0
+        return code
     lines = [f"A: {args.a} (robot {file_a.tables.robot_id!r}, generation "
              f"{file_a.header.generation})",
              f"B: {args.b} (robot {file_b.tables.robot_id!r}, generation "
@@ -175,4 +180,4 @@ def cmd_diff(args: argparse.Namespace) -> int:
     lines.append("the learned tables are identical" if result["identical"]
                  else "the learned tables differ")
     print("\n".join(lines))
-    return 0
+    return code

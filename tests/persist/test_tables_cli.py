@@ -184,10 +184,10 @@ def test_diff(robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str])
     code, out, _ = _run(capsys, "tables", "diff", str(current), str(current))
     assert code == 0 and out.rstrip().endswith("the learned tables are identical")
     code, out, _ = _run(capsys, "tables", "diff", str(previous), str(current))
-    assert code == 0 and "learner approach:" in out and "the learned tables differ" in out
+    assert code == 1 and "learner approach:" in out and "the learned tables differ" in out
     code, out, _ = _run(capsys, "tables", "diff", str(previous), str(current), "--json")
     result = json.loads(out)
-    assert code == 0 and result["identical"] is False
+    assert code == 1 and result["identical"] is False
     assert result["learners"]["approach"]["q"]["states_both"] >= 0
 
 
