@@ -26,7 +26,7 @@ import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, TypeVar, get_args, get_origin, get_type_hints
+from typing import Any, ClassVar, Literal, TypeVar, get_args, get_origin, get_type_hints
 
 from robotd.errors import ConfigError
 
@@ -158,8 +158,12 @@ class ColourConfig:
     ``hue_min > hue_max`` wraps around 180, as red does (e.g. 170 .. 10).  ``size_m`` is the
     object's apparent size (the square root of its visible area seen from the front) for the
     area-based distance model, used when the blob's base is not in the picture (see
-    docs/vision.md).
+    docs/vision.md).  A label that is not one of the built-in objects must give its hue range:
+    ``[vision.objects.bxo]`` with only ``hue_min`` is a typo, not a new object.
     """
+
+    #: what a new entry (a label the defaults do not have) must give (see ``_convert``)
+    required_when_new: ClassVar[tuple[str, ...]] = ("hue_min", "hue_max")
 
     hue_min: int = 0
     hue_max: int = 179
@@ -698,6 +702,15 @@ def _convert(hint: Any, value: Any, where: str, base: Any) -> Any:
         base_map = base if isinstance(base, Mapping) else {}
         merged = dict(base_map)
         for key, item in value.items():
+            needed = [k for k in getattr(value_hint, "required_when_new", ())
+                      if key not in base_map and isinstance(item, dict) and k not in item]
+            if needed:
+                import difflib
+
+                close = difflib.get_close_matches(str(key), [str(k) for k in base_map], n=1)
+                hint = f" (did you mean {close[0]}?)" if close else ""
+                raise ConfigError(f"{_section(f'{where}.{key}')}: a new entry must give "
+                                  f"{', '.join(needed)}{hint}")
             merged[key] = _convert(value_hint, item, f"{where}.{key}", base_map.get(key))
         return merged
     if isinstance(hint, type) and dataclasses.is_dataclass(hint):

@@ -45,6 +45,8 @@ def test_a_new_object_can_be_added() -> None:
     ({"camera": {"width_px": True}}, "[camera] width_px = True: expected an integer"),
     ({"vision": {"objects": {"box": {"hue_min": 200}}}},
      "[vision.objects.box] hue_min = 200: must be in [0, 179]"),
+    ({"vision": {"objects": {"bxo": {"hue_min": 165}}}},
+     "[vision.objects.bxo]: a new entry must give hue_max (did you mean box?)"),
     ({"learn": {"learner": "sarsa"}}, "[learn] learner = 'sarsa': expected one of"),
     ({"learn": {"alpha": 0}}, "[learn] alpha = 0.0: must be in (0, 1]"),
     ({"actions": {"primitives": {"spin": {"left_mm_s": 1.0}}}},
