@@ -82,7 +82,7 @@ def run_seed(config: Config, *, learner: str, trials: int, starts: int, seed: in
         state = brain.state_dict()
         write_tables_file(save_tables, TableSet(state["tables"], state["plan"],
                                                 brain.signature(), robot_id=f"sim-{seed}"))
-    return _summarise(learner, seed, trial_results, eval_results)
+    return _summarise(learner, seed, trial_results, eval_results, starts)
 
 
 def _mean_steps(results: list[EpisodeResult], names: tuple[str, ...]) -> dict[str, float]:
@@ -91,7 +91,7 @@ def _mean_steps(results: list[EpisodeResult], names: tuple[str, ...]) -> dict[st
 
 
 def _summarise(learner: str, seed: int, trials: list[EpisodeResult],
-               evals: list[EpisodeResult]) -> dict[str, Any]:
+               evals: list[EpisodeResult], starts: int = 2) -> dict[str, Any]:
     names = ("search", *LEARNED_PBIG)
     per_pattern = _mean_steps(evals, names)
     curve = [{"trial": i + 1, "outcome": r.outcome,
@@ -99,7 +99,7 @@ def _summarise(learner: str, seed: int, trials: list[EpisodeResult],
               "total_steps": sum(r.steps.get(n, 0) for n in LEARNED_PBIG),
               "duration_s": round(r.duration_s, 1)} for i, r in enumerate(trials)]
     successes = sum(r.outcome == "success" for r in evals)
-    last = trials[-max(1, min(len(trials), 2)):]  # the last trial from each start
+    last = trials[-max(1, min(len(trials), starts)):]  # the last trial from each start
     last_steps = {n: statistics.fmean(r.steps.get(n, 0) for r in last) for n in names}
     return {
         "learner": learner,
@@ -145,8 +145,11 @@ def _median_report(runs: list[dict[str, Any]]) -> dict[str, Any]:
              "success_rate": statistics.fmean(r["learning_curve"][t]["outcome"] == "success"
                                               for r in runs)}
             for t in range(first["trials"])],
+        "escapes": sum(r["escapes"] for r in runs),  # over every seed's trials
         "per_seed": [{**{k: r[k] for k in ("seed", "success_rate", "trial_success_rate",
                                             "total_steps", "steps_per_pattern", "escapes")},
+                      "learning_curve": [{k: c[k] for k in ("trial", "outcome", "total_steps")}
+                                         for c in r["learning_curve"]],
                       "evaluation": [e["outcome"] for e in r["evaluation"]]} for r in runs],
     }
     return report

@@ -237,7 +237,7 @@ def median_report(runs: list[dict[str, Any]]) -> dict[str, Any]:
         })
     return {"seeds": [r["seed"] for r in runs], "scenario": first["scenario"],
             "trials": trials, "plan_before": first["plan_before"],
-            "plan_after": first["plan_after"],
+            "plan_after": first["plan_after"], "plan_after_seed": first["seed"],
             "per_seed": [{"seed": r["seed"],
                           "action_patterns": [t["action_patterns"] for t in r["trials"]],
                           "explorations": [t.get("explorations", 0) for t in r["trials"]],
@@ -278,7 +278,9 @@ def format_report(report: dict[str, Any]) -> str:
     lines.append("")
     lines.append("before learning:")
     lines.append(trees_text(report["plan_before"], indent="  "))
-    lines.append("after learning:")
+    after_seed = report.get("plan_after_seed")
+    lines.append("after learning:" if after_seed is None
+                 else f"after learning (seed {after_seed}; every seed's in the JSON document):")
     lines.append(trees_text(report["plan_after"], indent="  "))
     return "\n".join(lines)
 
