@@ -139,6 +139,9 @@ class Daemon:
             self.brain.load_state_dict({"tables": dict(tables.tables),
                                         "plan": dict(tables.plan)})
             log.info("loaded the tables of %s from %s", tables.robot_id or "?", loaded.path)
+        elif loaded.events:  # there were files, and none was intact (each was moved aside)
+            log.warning("no intact tables in %s: starting with fresh tables (the damaged "
+                        "files are kept aside)", self.store.state_dir)
         self._saved_changes = self.brain.changes()
 
     def _write_endpoints(self, state_dir: Path) -> None:

@@ -68,7 +68,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         f"saved       {_utc(summary['saved_s'])}",
         f"signature   sha256 {summary['signature_sha256']}",
     ]
-    lines += [f"  {key:<10}{_compact(value)}" for key, value in summary["signature"].items()]
+    width = max((len(key) for key in summary["signature"]), default=0) + 2
+    lines += [f"  {key:<{width}}{_compact(value)}" for key, value in summary["signature"].items()]
     lines.append(f"learners    {len(summary['learners'])}")
     for name, counts in summary["learners"].items():
         lines.append(
