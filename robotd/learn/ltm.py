@@ -65,8 +65,8 @@ class ShortestPaths:
 class LTM:
     """A bounded memory of transitions with reliabilities, and shortest paths over it."""
 
-    __slots__ = ("_journal", "_n_edges", "_out", "_protected", "_rev", "_step", "_tried",
-                 "_tries", "max_edges")
+    __slots__ = ("_journal", "_n_edges", "_order", "_out", "_protected", "_rev", "_step",
+                 "_tried", "_tries", "max_edges")
 
     def __init__(self, max_edges: int) -> None:
         self.max_edges = max_edges
@@ -78,6 +78,9 @@ class LTM:
         self._step = 0
         self._protected: set[tuple[State, int, State]] = set()  # the last tree's edges
         self._journal: dict[Key, _Saved] | None = None
+        # The order of the pairs and of each state's predecessors before the episode's first
+        # eviction: restoring a pair an eviction deleted would put it last otherwise.
+        self._order: tuple[list[Key], dict[State, list[Key]]] | None = None
 
     # --- reading ------------------------------------------------------------------------------
 
@@ -163,6 +166,8 @@ class LTM:
         self._n_edges -= 1
 
     def _evict(self, n_edges: int) -> None:
+        if self._journal is not None and self._order is None:  # O(edges), as the eviction is
+            self._order = (list(self._out), {s: list(keys) for s, keys in self._rev.items()})
         protected = self._protected
         candidates: list[tuple[bool, int, int, int, Key, State]] = []
         for key, successors in self._out.items():
@@ -227,10 +232,12 @@ class LTM:
     def begin(self) -> None:
         """Start journaling changes."""
         self._journal = {}
+        self._order = None
 
     def commit(self) -> None:
         """Keep the changes since :meth:`begin`."""
         self._journal = None
+        self._order = None
 
     def rollback(self) -> None:
         """Undo every change since :meth:`begin`."""
@@ -255,6 +262,16 @@ class LTM:
                 self._tried.pop(key, None)
             else:
                 self._out[key], self._tries[key], self._tried[key] = saved
+        order, self._order = self._order, None
+        if order is not None:  # an eviction deleted pairs: put everything back in its place
+            # (The order was taken at the first eviction: what the episode had added by then,
+            # now undone, is skipped; everything there at its start was there then too.)
+            key_order, rev_order = order
+            out = self._out
+            self._out = {key: out[key] for key in key_order if key in out}
+            rev = {state: {k: None for k in keys if k in out and state in out[k]}
+                   for state, keys in rev_order.items()}
+            self._rev = {state: keys for state, keys in rev.items() if keys}
 
     # --- plain data ---------------------------------------------------------------------------
 

@@ -152,3 +152,18 @@ def test_export_parse_round_trip():
     again.replace(LTM.parse(rows, n_actions=2))
     assert sorted(map(str, again.export())) == sorted(map(str, rows))
     assert again.tries(0, 0) == 3 and again.tries(("t", 1), 1) == 1
+
+
+def test_a_rollback_after_an_eviction_restores_the_order_too():
+    ltm = LTM(30)
+    for i in range(30):
+        ltm.add(i % 7, i % 3, (i * 5) % 11)
+    ltm.shortest_paths({0: 0.0})
+    before = (list(ltm.edges()), {s: list(p) for s, p in ltm._rev.items()}, len(ltm))
+    ltm.begin()
+    ltm.add(100, 0, 101)  # new before the eviction
+    for i in range(40):  # evictions delete whole pairs that existed at the start
+        ltm.add(200 + i, 1, 300 + i)
+    ltm.rollback()
+    after = (list(ltm.edges()), {s: list(p) for s, p in ltm._rev.items()}, len(ltm))
+    assert after == before  # the same edges, counts, and order (Dijkstra's ties)
