@@ -632,6 +632,16 @@ class Config:
     control: ControlConfig = field(default_factory=ControlConfig)
     log: LogConfig = field(default_factory=LogConfig)
 
+    def __post_init__(self) -> None:
+        # Across sections: a learned pattern's repertoire names primitives that exist.
+        for name, actions in self.asm.pattern_actions.items():
+            missing = [a for a in actions if a not in self.actions.primitives]
+            if missing:
+                raise ConfigError(
+                    f"[asm] pattern_actions.{name}: no primitive action "
+                    f"{', '.join(missing)} in [actions.primitives] (have: "
+                    f"{', '.join(self.actions.primitives)})")
+
 
 # --- loading ------------------------------------------------------------------------------
 

@@ -48,6 +48,8 @@ def test_a_new_object_can_be_added() -> None:
     ({"vision": {"objects": {"bxo": {"hue_min": 165}}}},
      "[vision.objects.bxo]: a new entry must give hue_max (did you mean box?)"),
     ({"learn": {"learner": "sarsa"}}, "[learn] learner = 'sarsa': expected one of"),
+    ({"asm": {"pattern_actions": {"turn": ["spin"]}}},
+     "[asm] pattern_actions.turn: no primitive action spin in [actions.primitives]"),
     ({"learn": {"alpha": 0}}, "[learn] alpha = 0.0: must be in (0, 1]"),
     ({"actions": {"primitives": {"spin": {"left_mm_s": 1.0}}}},
      "[actions.primitives.spin]: missing key 'right_mm_s'"),
