@@ -27,7 +27,7 @@ from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 from robotd.clock import Clock, RealClock, SimClock
-from robotd.config import Config, load_config, with_overrides
+from robotd.config import DEFAULT_CONFIG_PATH, Config, load_config, with_overrides
 from robotd.errors import ConfigError, RobotdError
 from robotd.hal.base import PowerStatus
 from robotd.hal.bundle import Hal, Outcome
@@ -577,7 +577,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     config = config_for_run(args)
     setup_logging(config.log.level)
     clock: Clock = SimClock() if args.fast else RealClock()
-    daemon = Daemon(config, clock=clock, max_ticks=args.ticks, config_path=args.config,
+    # The file SIGHUP re-reads: the one given, else the default one if that is what was read.
+    config_path = args.config or (str(DEFAULT_CONFIG_PATH) if DEFAULT_CONFIG_PATH.exists()
+                                  else None)
+    daemon = Daemon(config, clock=clock, max_ticks=args.ticks, config_path=config_path,
                     overrides=command_line_overrides(args))
     daemon.install_signal_handlers()
     try:
