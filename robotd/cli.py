@@ -69,7 +69,7 @@ def _add_run_command(run: argparse.ArgumentParser) -> None:
 
 
 def _add_watch_command(watch: argparse.ArgumentParser) -> None:
-    watch.add_argument("endpoints", nargs="*", metavar="ENDPOINT",
+    watch.add_argument("endpoints", nargs="*", metavar="ENDPOINT", default=[],
                        help="telemetry endpoints (default tcp://127.0.0.1:5555)")
     watch.add_argument("--topic", action="append", metavar="T",
                        help="only this topic (repeatable)")
@@ -82,7 +82,8 @@ def _add_watch_command(watch: argparse.ArgumentParser) -> None:
 
 def _add_record_command(record: argparse.ArgumentParser) -> None:
     record.add_argument("file", metavar="FILE")
-    record.add_argument("endpoints", nargs="*", metavar="ENDPOINT")
+    record.add_argument("endpoints", nargs="*", metavar="ENDPOINT", default=[],
+                        help="telemetry endpoints (default tcp://127.0.0.1:5555)")
     record.add_argument("--count", type=int, metavar="N", help="stop after N messages")
     record.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     record.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
