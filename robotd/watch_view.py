@@ -33,9 +33,9 @@ def to_jsonable(value: Any) -> Any:
         return {"$b64": base64.b64encode(bytes(value)).decode("ascii")}
     if isinstance(value, dict):
         return {k if isinstance(k, str) else str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
+    if isinstance(value, list | tuple) and not hasattr(value, "_fields"):
         return [to_jsonable(v) for v in value]
-    return {"$repr": repr(value)}
+    return {"$repr": repr(value)}  # e.g. a msgpack ExtType (a named tuple, not a list)
 
 
 def json_line(topic: str, recv_t: float, message: dict[str, Any] | None,

@@ -279,6 +279,7 @@ def test_replay_republishes_with_the_original_timing_scaled(tmp_path, zctx):
 def test_json_mapping_and_the_fleet_table():
     assert to_jsonable({"b": b"\x00\x01", "nan": float("nan"), 3: (1, 2.5)}) == {
         "b": {"$b64": "AAE="}, "nan": None, "3": [1, 2.5]}
+    assert to_jsonable(msgpack.ExtType(5, b"x")) == {"$repr": "ExtType(code=5, data=b'x')"}
     assert json.loads(json_line("asm", 1.5, None, "not msgpack")) == {
         "topic": "asm", "recv_t": 1.5, "error": "not msgpack"}
     view = FleetView()
