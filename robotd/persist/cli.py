@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import sys
 import time
@@ -109,10 +110,18 @@ def cmd_export(args: argparse.Namespace) -> int:
 def cmd_import(args: argparse.Namespace) -> int:
     """Replace this robot's tables by a file's, or merge the file's into them."""
     config = load_config(args.config)
-    result = import_tables(args.file, args.state_dir, cast(ImportMode, args.mode),
-                           config.robot.robot_id)
-    for _, detail in result.events:
-        print(f"robotd: warning: {detail['message']}", file=sys.stderr)
+    # What the store finds on the way (a damaged file moved aside) is printed once, below,
+    # rather than also by the logging module's last-resort handler.
+    store_log = logging.getLogger("robotd.persist")
+    quiet, store_log.disabled = store_log.disabled, True
+    try:
+        result = import_tables(args.file, args.state_dir, cast(ImportMode, args.mode),
+                               config.robot.robot_id)
+    finally:
+        store_log.disabled = quiet
+    for kind, detail in result.events:
+        if kind != "tables_fresh":  # the import is what D starts with instead
+            print(f"robotd: warning: {detail['message']}", file=sys.stderr)
     kept = ("" if result.replaced_generation is None else
             f"; generation {result.replaced_generation} kept as {result.saved.path}.prev")
     done = "merged" if result.merge is not None else "imported"
