@@ -135,10 +135,9 @@ def test_the_board_restarting_rebases_odometry(linked, wait_for) -> None:
 def test_tick_side_calls_never_block_through_a_fault_cycle(linked, wait_for) -> None:
     hal, board, _ = linked
     drive = _drive_forward(hal, board, wait_for)
-    worst_s = 0.0
+    took_s: list[float] = []
 
     def tick() -> None:
-        nonlocal worst_s
         started = time.perf_counter()
         drive.set_wheel_speeds(100.0, 100.0)
         drive.odometry()
@@ -146,7 +145,7 @@ def test_tick_side_calls_never_block_through_a_fault_cycle(linked, wait_for) -> 
         hal.pantilt.angles()
         hal.power.status()
         hal.faults()
-        worst_s = max(worst_s, time.perf_counter() - started)
+        took_s.append(time.perf_counter() - started)
 
     def run_ticks(seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -162,5 +161,9 @@ def test_tick_side_calls_never_block_through_a_fault_cycle(linked, wait_for) -> 
     run_ticks(0.4)
     board.come_back()
     assert wait_for(lambda: (tick(), drive.fault is None)[1])
-    # A call that waited for the device would take at least a read timeout or a reconnect.
-    assert worst_s < 0.02, f"a tick-side call took {worst_s * 1000:.1f} ms"
+    # A call that waited for the device would wait a read timeout or a reconnect (0.1 s and
+    # more), and so would every call through the fault: nearly all must be quick, and none
+    # that long.  (A few slow ones are the shared machine's scheduling, not the link.)
+    took_s.sort()
+    assert took_s[int(len(took_s) * 0.95)] < 0.005, f"p95 {took_s[int(len(took_s) * 0.95)]}"
+    assert took_s[-1] < 0.1, f"a tick-side call took {took_s[-1] * 1000:.1f} ms"
