@@ -10,7 +10,7 @@ rendering every exposure, learning online, autosaving, publishing telemetry) and
 * the tables: Q-table states and LTM edges of every learner (the three learned action
   patterns and the plan's), DBMs in the reactive plan;
 * the bytes of the tables' Python objects (the learners), and of one plain-data snapshot of
-  them as a save takes (the autosaver's writer keeps the last one until the next save);
+  them as a save takes (alive while a save encodes it);
 * leak indicators: Python objects the collector tracks and ``sys.getallocatedblocks()``.
 
 A child of its own, so the figures are the daemon's alone (not the bench's heap).  The growth
@@ -71,7 +71,7 @@ def _sample(daemon: Any, started: float) -> dict[str, Any]:
     learners["plan"] = brain.plan_learner.learner
     return {
         # The live tables' Python objects, and one plain-data snapshot of them as a save
-        # takes (the autosaver's writer holds the last one until the next save).
+        # takes (alive while the writer encodes it).
         "tables_kb": deep_size(*learners.values()) // 1024,
         "snapshot_kb": deep_size(brain.state_dict()) // 1024,
         "tick": daemon.tick_count,
