@@ -53,6 +53,11 @@ from robotd.learn.base import TabularLearner
 FAILURES = ("no_dbm", "no_match", "repeated")
 #: the plan learner's terminal state of a firing that changed nothing (see ``observe``)
 FAILED = "failed"
+#: how much more reliable another pattern must be to replace a filter's DBM: patterns that
+#: work alike (two that keep still on the dock) must not swap places at every update
+REPLACE_MARGIN = 0.05
+#: the least weight of a pattern in the "weighted" choice of step 2
+WEIGHT_FLOOR = 1e-3
 
 #: a state of the plan learner: (the task's SBM name, a perception filter name)
 PlanState = tuple[str, str]
@@ -61,11 +66,6 @@ PlanState = tuple[str, str]
 def plan_state(sbm: SBM, pf: str) -> PlanState:
     """The plan learner's state for ``pf`` met while ``sbm`` is the task."""
     return (sbm.name, pf)
-#: how much more reliable another pattern must be to replace a filter's DBM: patterns that
-#: work alike (two that keep still on the dock) must not swap places at every update
-REPLACE_MARGIN = 0.05
-#: the least weight of a pattern in the "weighted" choice of step 2
-WEIGHT_FLOOR = 1e-3
 
 
 class PlanLearner:

@@ -313,7 +313,7 @@ class TabularLearner:
 
 
 def _check_done(done: object) -> bool:
-    """``done`` as a bool: a bool, or a numpy bool (what an environment may return)."""
+    """``done`` as a bool from an int 0 or 1 or a numpy bool (what an environment may return)."""
     if isinstance(done, int) and done in (0, 1):
         return bool(done)
     try:
