@@ -80,9 +80,15 @@ def _refuse_second_merge(current: TableFile, incoming: TableFile,
                          f"in {current.source} themselves (now at generation "
                          f"{current.header.generation}); merging would count their "
                          "experience twice (--mode replace goes back to it)")
+    # The experience D holds: the file of its last replace, and what was merged since.
+    held: list[dict[str, object]] = []
     for entry in current.tables.history:
-        if (entry.get("op") in ("merge", "replace")
-                and entry.get("robot") == incoming.tables.robot_id
+        if entry.get("op") == "replace":
+            held = [entry]
+        elif entry.get("op") == "merge":
+            held.append(entry)
+    for entry in held:
+        if (entry.get("robot") == incoming.tables.robot_id
                 and entry.get("generation") == incoming.header.generation
                 and entry.get("saved_s") == incoming.header.saved_s):
             how = "merged into" if entry.get("op") == "merge" else "the base of"
