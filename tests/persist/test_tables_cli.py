@@ -299,3 +299,20 @@ def test_the_command_line_starts_light_and_fails_cleanly(robot_a: Path, tmp_path
         assert proc.returncode == code, proc.stderr
         assert "heavy: []" in proc.stderr
         assert "Traceback" not in proc.stderr
+
+
+def test_a_file_replaced_away_since_may_be_merged_again(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    x, y = tmp_path / "x.rbt", tmp_path / "y.rbt"
+    write_tables_file(x, make_tables(3, robot_id="robot-x"))
+    write_tables_file(y, make_tables(5, robot_id="robot-y"), generation=2)
+    d = tmp_path / "d"
+    for source in (x, y):  # D is now y's experience alone
+        assert _run(capsys, "tables", "import", str(source), "--state-dir", str(d), "--mode",
+                    "replace", "--config", _config(tmp_path))[0] == 0
+    code, out, err = _run(capsys, "tables", "import", str(x), "--state-dir", str(d),
+                          "--mode", "merge", "--config", _config(tmp_path))
+    assert code == 0 and "merged" in out, err
+    code, _, err = _run(capsys, "tables", "import", str(y), "--state-dir", str(d),
+                        "--mode", "merge", "--config", _config(tmp_path))
+    assert code == 2 and "already the base of" in err
