@@ -18,13 +18,7 @@ def check_plot_path(path: str) -> Path:
     out = Path(path)
     if out.suffix.lower() != ".png" or not out.stem:
         raise UsageError(f"--plot {path}: the plot is a PNG; give a file name ending in .png")
-    folder = out.parent if str(out.parent) else Path(".")
-    if not folder.is_dir():
-        raise UsageError(f"--plot {path}: no folder {folder}")
-    if not os.access(folder, os.W_OK):
-        raise UsageError(f"--plot {path}: cannot write in {folder}")
-    if out.is_dir():
-        raise UsageError(f"--plot {path}: is a folder")
+    check_output_file("--plot", path)
     if importlib.util.find_spec("matplotlib") is None:
         raise UsageError("--plot needs matplotlib: pip install 'robotd[plot]' "
                          "(on Debian: apt install python3-matplotlib)")
@@ -34,11 +28,10 @@ def check_plot_path(path: str) -> Path:
 def check_output_file(option: str, path: str) -> Path:
     """A file a run will write at its end (``--save-tables F``): its folder must exist now."""
     out = Path(path)
-    folder = out.parent if str(out.parent) else Path(".")
     if out.is_dir():
         raise UsageError(f"{option} {path}: is a folder; give a file name")
-    if not folder.is_dir():
-        raise UsageError(f"{option} {path}: no folder {folder}")
-    if not os.access(folder, os.W_OK):
-        raise UsageError(f"{option} {path}: cannot write in {folder}")
+    if not out.parent.is_dir():
+        raise UsageError(f"{option} {path}: no folder {out.parent}")
+    if not os.access(out.parent, os.W_OK):
+        raise UsageError(f"{option} {path}: cannot write in {out.parent}")
     return out

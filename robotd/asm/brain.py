@@ -115,15 +115,10 @@ class AsmBrain:
         self.episodic = True
 
     def _repertoires(self, named: dict[str, tuple[str, ...]]) -> dict[str, tuple[int, ...]]:
-        """Each learned pattern's primitive indices, checked against the primitive set."""
+        """Each learned pattern's primitive indices (``Config`` checked that they exist)."""
         result: dict[str, tuple[int, ...]] = {}
         for name in LEARNED_PBIG:
             actions = named.get(name, self.primitives.names)
-            missing = [a for a in actions if not self.primitives.has(a)]
-            if missing:
-                raise ConfigError(f"[asm] pattern_actions.{name}: no primitive action "
-                                  f"{', '.join(missing)} in [actions.primitives] (have: "
-                                  f"{', '.join(self.primitives.names)})")
             result[name] = tuple(self.primitives.index(a) for a in actions)
         unknown = sorted(set(named) - set(LEARNED_PBIG))
         if unknown:
