@@ -9,12 +9,18 @@ spawn, the arrival of ``READY=1`` from
 * the bare-imports process: ``python -c "import numpy, cv2, zmq, msgpack, serial"`` that then
   sends ``READY=1`` to the same socket itself.
 
-The two alternate (which goes first alternates too), after one discarded warm-up each (cold
-page cache); the figures are medians over the repeats, and the ratio is both the ratio of the
-medians and the median of the per-repeat ratios.  The simulator's part of the daemon's start
+* the robot's daemon: ``robotd run --hal serial://PTY --camera file://CLIP``, the serial
+  backend talking to the emulated motor board in a process of its own (``python -m
+  sim_hal.pty_link``, started once for the section, as a real board is always there) and a
+  short recorded clip as its camera: the robot's own start, with no simulator in the process.
+
+They take turns (the order rotates), after one discarded warm-up each (cold page cache); the
+figures are medians over the repeats, and the ratio is both the ratio of the medians and the
+median of the per-repeat ratios.  The simulator's part of the simulated daemon's start
 (importing ``sim_hal``, opening the simulated HAL: :func:`robotd.bench.simshare.start_ms`) is
-none of the robot's, so the robot's share is also given without it.  Needs systemd-python
-(the ``systemd`` extra) in the daemon's interpreter: without it the daemon never says READY=1.
+none of the robot's, so that daemon's share without it is given too (an estimate; the robot's
+daemon is the measurement).  Needs systemd-python (the ``systemd`` extra) in the daemon's
+interpreter: without it the daemon never says READY=1.
 """
 
 from __future__ import annotations
@@ -68,6 +74,52 @@ def _wait_ready(sock: socket.socket, started: float, process: subprocess.Popen[A
     raise BenchError(f"{what} sent no READY=1 within {READY_TIMEOUT_S:.0f} s: {log()}")
 
 
+class _EmulatedBoard:
+    """``python -m sim_hal.pty_link`` for the section; the context value is its pty path."""
+
+    def __init__(self) -> None:
+        self.process: subprocess.Popen[str] | None = None
+
+    def __enter__(self) -> str:
+        self.process = subprocess.Popen([sys.executable, "-m", "sim_hal.pty_link"],
+                                        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                        stderr=subprocess.PIPE, text=True, env=clean_env())
+        assert self.process.stdout is not None
+        pty = self.process.stdout.readline().strip()
+        if not pty:
+            self.__exit__()
+            raise BenchError("the emulated motor board (python -m sim_hal.pty_link) did not "
+                             "start: it needs a checkout with sim_hal")
+        return pty
+
+    def __exit__(self, *exc: object) -> None:
+        if self.process is not None and self.process.poll() is None:
+            self.process.terminate()  # it stops on SIGTERM
+            try:
+                self.process.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.communicate()
+
+
+def _write_clip(path: Path, frames: int = 15) -> Path:
+    """A one-second 320x240 MJPG clip for the robot's daemon's ``file://`` camera."""
+    import cv2
+    import numpy as np
+
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15.0, (320, 240))
+    try:
+        if not writer.isOpened():
+            raise BenchError(f"OpenCV cannot write an MJPG clip to {path}")
+        frame = np.full((240, 320, 3), 80, np.uint8)
+        for i in range(frames):
+            frame[100:140, 10 * i:10 * i + 40] = (0, 0, 200)  # a moving red patch
+            writer.write(frame)
+    finally:
+        writer.release()
+    return path
+
+
 def _drain(sock: socket.socket) -> None:
     """Drop what a stopped daemon said after READY (STATUS=, STOPPING=1)."""
     sock.settimeout(0.0)
@@ -87,35 +139,44 @@ def measure(repeats: int, *, progress: Progress | None = None) -> dict[str, Any]
         raise BenchError("start to READY=1 needs systemd-python in this interpreter "
                          "(pip install 'robotd[systemd]', or Debian's python3-systemd)")
     warm_bytecode()  # no measured start compiles robotd from source
-    times: dict[str, list[float]] = {"daemon": [], "bare": []}
+    kinds = ("daemon", "robot", "bare")
+    times: dict[str, list[float]] = {kind: [] for kind in kinds}
     stops: list[float] = []
-    with tempfile.TemporaryDirectory(prefix="robotd-bench-ready-") as folder:
+    with tempfile.TemporaryDirectory(prefix="robotd-bench-ready-") as folder, \
+            _EmulatedBoard() as pty:
         root = Path(folder)
+        clip = _write_clip(root / "clip.avi")
         path = str(root / "notify.sock")
         sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         try:
             sock.bind(path)
             env = {**clean_env(), "NOTIFY_SOCKET": path}
-            daemon = DaemonProcess(root)
-            total = 2 * (repeats + 1)
+            (root / "sim").mkdir()
+            (root / "robot").mkdir()
+            daemons = {"daemon": DaemonProcess(root / "sim"),
+                       "robot": DaemonProcess(root / "robot", "--hal", f"serial://{pty}",
+                                              "--camera", f"file://{clip}")}
+            total = len(kinds) * (repeats + 1)
             done = 0
             for r in range(repeats + 1):  # repeat 0 warms the page cache and is dropped
-                order = ("daemon", "bare") if r % 2 == 0 else ("bare", "daemon")
+                order = kinds[r % len(kinds):] + kinds[:r % len(kinds)]
                 for kind in order:
-                    if kind == "daemon":
+                    if kind in daemons:
+                        daemon = daemons[kind]
                         started = time.perf_counter()
                         daemon.start(env)
                         assert daemon.process is not None
                         try:
-                            took = _wait_ready(sock, started, daemon.process, "robotd run",
-                                               daemon.log_tail)
+                            took = _wait_ready(sock, started, daemon.process,
+                                               " ".join(daemon.argv[1:4]), daemon.log_tail)
                             code, stop_s = daemon.stop()
                         finally:
                             daemon.kill()
                         if code != 0:
                             raise BenchError(f"robotd run exited {code} on SIGTERM: "
                                              f"{daemon.log_tail()}")
-                        stops.append(stop_s)
+                        if kind == "daemon":
+                            stops.append(stop_s)
                     else:
                         started = time.perf_counter()
                         bare = subprocess.Popen([sys.executable, "-c", _BARE_READY], env=env,
@@ -142,28 +203,39 @@ def measure(repeats: int, *, progress: Progress | None = None) -> dict[str, Any]
     return _result(times, stops, start_ms() / 1e3)
 
 
+def _target(name: str, value: float) -> dict[str, Any]:
+    return {"name": name, "value": value, "limit": TARGET_RATIO, "unit": "x",
+            "ok": bool(math.isfinite(value) and value <= TARGET_RATIO)}
+
+
 def _result(times: dict[str, list[float]], stops: list[float], sim_s: float) -> dict[str, Any]:
     daemon_s, bare_s = statistics.median(times["daemon"]), statistics.median(times["bare"])
+    robot_s = statistics.median(times["robot"])
     per_repeat = [d / b for d, b in zip(times["daemon"], times["bare"], strict=True)]
+    robot_per_repeat = [d / b for d, b in zip(times["robot"], times["bare"], strict=True)]
     ratio = daemon_s / bare_s
     robot_ratio = (daemon_s - sim_s) / bare_s
+    robot_daemon_ratio = robot_s / bare_s
     return {
         "repeats": len(times["daemon"]),
         "daemon_ms": daemon_s * 1e3,
+        "robot_daemon_ms": robot_s * 1e3,
         "bare_ms": bare_s * 1e3,
         "daemon_runs_ms": [t * 1e3 for t in times["daemon"]],
+        "robot_daemon_runs_ms": [t * 1e3 for t in times["robot"]],
         "bare_runs_ms": [t * 1e3 for t in times["bare"]],
         "ratio": ratio,
         "ratio_per_repeat_median": statistics.median(per_repeat),
         "simulator_ms": sim_s * 1e3,
         "robot_ratio": robot_ratio,
+        "robot_daemon_ratio": robot_daemon_ratio,
+        "robot_daemon_ratio_per_repeat_median": statistics.median(robot_per_repeat),
         "sigterm_exit_ms": statistics.median(stops) * 1e3 if stops else math.nan,
-        "targets": [{"name": "start to READY=1 / bare imports (with simulator)", "value": ratio,
-                     "limit": TARGET_RATIO, "unit": "x",
-                     "ok": bool(math.isfinite(ratio) and ratio <= TARGET_RATIO)},
-                    {"name": "start to READY=1 / bare imports (robot's share)",
-                     "value": robot_ratio, "limit": TARGET_RATIO, "unit": "x",
-                     "ok": bool(math.isfinite(robot_ratio) and robot_ratio <= TARGET_RATIO)}],
+        "targets": [_target("start to READY=1 / bare imports (with simulator)", ratio),
+                    _target("start to READY=1 / bare imports (simulated, less the simulator)",
+                            robot_ratio),
+                    _target("start to READY=1 / bare imports (robot: serial board, camera)",
+                            robot_daemon_ratio)],
     }
 
 
@@ -178,11 +250,15 @@ def format_table(result: dict[str, Any]) -> str:
         f"start to READY=1: medians of {result['repeats']} runs, interleaved, after a warm-up",
         f"  robotd run --hal sim://pbig   {result['daemon_ms']:8.1f} ms   (SIGTERM to exit "
         f"{result['sigterm_exit_ms']:.0f} ms)",
+        f"  robotd run --hal serial://PTY --camera file://CLIP (emulated board apart) "
+        f"{result['robot_daemon_ms']:8.1f} ms",
         f"  bare imports, then READY=1    {result['bare_ms']:8.1f} ms",
-        f"  ratio {result['ratio']:.2f}x (per-repeat median "
+        f"  simulated daemon: ratio {result['ratio']:.2f}x (per-repeat median "
         f"{result['ratio_per_repeat_median']:.2f}x); the simulator's imports and open take "
-        f"{result['simulator_ms']:.1f} ms of it (measured apart) -> the robot's share "
+        f"{result['simulator_ms']:.1f} ms of it (measured apart) -> without it "
         f"{result['robot_ratio']:.2f}x",
+        f"  robot's daemon: ratio {result['robot_daemon_ratio']:.2f}x (per-repeat median "
+        f"{result['robot_daemon_ratio_per_repeat_median']:.2f}x)",
     ])
 
 

@@ -8,12 +8,14 @@ none of that exists, so the real-time figures are reported with and without this
   way the daemon drives it at 10 Hz (a frame read, odometry, a wheel and a head command per
   tick, the camera at 15 fps), the CPU time of each tick's HAL calls, optionally paced by
   real sleeps as in real time;
-* :func:`start_ms`: in a child that has imported everything else a daemon imports, the time
+* :func:`start_ms`: in a child that has imported everything else a daemon imports and built
+  its brain (whose learners load ``numpy.random``, which the simulator uses too), the time
   that importing ``sim_hal`` and opening the simulated HAL take (part of a simulated daemon's
   start to READY=1, none of the robot's);
 * :func:`memory_kb`: in a child interpreter that has already imported everything the daemon
-  imports, the resident set added by opening the simulated HAL and running it for a few
-  seconds of simulated time (steady), and its peak above that (the noise bank's transient).
+  imports but the simulator and built its brain, the resident set added by importing and
+  opening the simulated HAL and running it for a few seconds of simulated time (steady), and
+  its peak above that (the noise bank's transient).
 """
 
 from __future__ import annotations
@@ -31,17 +33,20 @@ import json, pathlib
 import numpy, cv2, zmq, msgpack, serial
 import robotd.cli, robotd.daemon, robotd.asm.brain, robotd.control, robotd.persist
 import robotd.pipeline, robotd.telemetry, robotd.vision.extract, robotd.vision.sensors
-import sim_hal.backend, sim_hal.render
+import numpy.fft  # the filters' blur (the robot's too)
+from robotd.asm.brain import AsmBrain
 from robotd.bench.procfs import parse_status
 from robotd.clock import SimClock
 from robotd.config import Config
 from robotd.hal.registry import create_hal, hal_settings
+brain = AsmBrain(Config(), mode="learn")  # its learners load numpy.random: the robot's too
 
 def status():
     m = parse_status(pathlib.Path("/proc/self/status").read_text())
     return {{"rss_kb": m.rss_kb, "hwm_kb": m.hwm_kb}}
 
 before = status()
+import sim_hal.backend, sim_hal.render  # the simulator's code is its share too
 clock = SimClock()
 hal = create_hal({SIM_URL!r}, hal_settings(Config(), clock))
 hal.open()
@@ -58,9 +63,11 @@ import time
 import numpy, cv2, zmq, msgpack, serial
 import robotd.cli, robotd.daemon, robotd.asm.brain, robotd.control, robotd.persist
 import robotd.pipeline, robotd.telemetry, robotd.vision.extract, robotd.vision.sensors
+from robotd.asm.brain import AsmBrain
 from robotd.clock import SimClock
 from robotd.config import Config
 from robotd.hal.registry import create_hal, hal_settings
+brain = AsmBrain(Config(), mode="learn")  # its learners load numpy.random: the robot's too
 started = time.perf_counter()
 hal = create_hal({SIM_URL!r}, hal_settings(Config(), SimClock()))  # imports sim_hal
 hal.open()

@@ -119,4 +119,11 @@ def test_ready_times_the_daemon_and_the_bare_imports_side_by_side() -> None:
     assert 0 < result["simulator_ms"] < result["daemon_ms"]
     assert result["robot_ratio"] == pytest.approx(
         (result["daemon_ms"] - result["simulator_ms"]) / result["bare_ms"])
-    assert "READY=1" in ready.format_table(result)
+    # The robot's own daemon (serial backend, emulated board apart, a recorded camera) said
+    # READY=1 too, and is reported beside the simulated one.
+    assert result["robot_daemon_ms"] > result["bare_ms"] / 2
+    assert result["robot_daemon_ratio"] == pytest.approx(
+        result["robot_daemon_ms"] / result["bare_ms"])
+    assert [t["name"].split("(")[-1] for t in result["targets"]] == [
+        "with simulator)", "simulated, less the simulator)", "robot: serial board, camera)"]
+    assert "serial://PTY" in ready.format_table(result)
