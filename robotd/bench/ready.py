@@ -107,7 +107,7 @@ def _write_clip(path: Path, frames: int = 15) -> Path:
     import cv2
     import numpy as np
 
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15.0, (320, 240))
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"MJPG"), 15.0, (320, 240))
     try:
         if not writer.isOpened():
             raise BenchError(f"OpenCV cannot write an MJPG clip to {path}")
