@@ -151,10 +151,11 @@ def _add_experiment_command(experiment: argparse.ArgumentParser) -> None:
                                         required=True, parser_class=_Parser)
     pbig = exp_sub.add_parser("pbig", help="learn the action patterns of the PBIG task (Table I)")
     _add_config_args(pbig)
-    pbig.add_argument("--learner", choices=("spql", "q", "dyna", "hand"), default="spql")
+    pbig.add_argument("--learner", choices=("spql", "q", "dyna", "hand"),
+                      help="default: the config's [learn] learner (spql)")
     pbig.add_argument("--trials", type=int, default=10)
     pbig.add_argument("--starts", type=int, default=2, help="initial positions (Fig. 9)")
-    pbig.add_argument("--seed", type=int, default=0)
+    pbig.add_argument("--seed", type=int, help="default: the config's [run] seed (0)")
     pbig.add_argument("--seeds", type=int, default=1, metavar="N",
                       help="repeat over N seeds from --seed and report medians")
     pbig.add_argument("--tables", metavar="FILE", help="start from these learned tables")
@@ -166,7 +167,7 @@ def _add_experiment_command(experiment: argparse.ArgumentParser) -> None:
     plan_exp = exp_sub.add_parser("plan", help="learn the DBMs of two tasks (Table II)")
     _add_config_args(plan_exp)
     plan_exp.add_argument("--trials", type=int, default=5)
-    plan_exp.add_argument("--seed", type=int, default=0)
+    plan_exp.add_argument("--seed", type=int, help="default: the config's [run] seed (0)")
     plan_exp.add_argument("--seeds", type=int, default=1, metavar="N",
                           help="repeat over N seeds from --seed and report medians")
     plan_exp.add_argument("--json", action="store_true")

@@ -386,7 +386,7 @@ class LearnConfig:
     # A little optimism (reward 1 at a reward state): an untried tuple is preferred to one
     # tried in vain, which spreads the first trial's exploration (docs/asm.md).
     q_init: float | None = 0.01
-    spql_variant: str = "path"
+    spql_variant: Literal["path", "bound", "paper"] = "path"
     # SPQL's boost: a tenth of the way to the shortest path's value per pass.  The library's
     # default (None: 1.0 for "path"/"bound", 0.5 for "paper") is the fastest on Markov
     # problems; on the robot's noisy perception a full boost locks in paths seen once, and
@@ -405,16 +405,24 @@ class LearnConfig:
         _check(0 <= self.epsilon <= 1, "epsilon", self.epsilon, "must be in [0, 1]")
         _check(0 < self.temperature <= 100, "temperature", self.temperature,
                "must be in (0, 100]")
-        _check(self.eta is None or 0 <= self.eta <= 100, "eta", self.eta,
-               "must be in [0, 100]")
+        # The library's ranges (robotd/learn/spql.py), checked here so that the error names
+        # the file: a fraction of the way for "path"/"bound", a factor 1 + eta for "paper".
+        if self.spql_variant == "paper":
+            _check(self.eta is None or 0 <= self.eta <= 100, "eta", self.eta,
+                   "must be in [0, 100] for spql_variant 'paper'")
+        else:
+            _check(self.eta is None or 0 < self.eta <= 1, "eta", self.eta,
+                   f"must be in (0, 1] for spql_variant {self.spql_variant!r}")
         _check(self.q_init is None or abs(self.q_init) <= 1e6, "q_init", self.q_init,
                "must be within +-1e6")
-        _check(self.spql_variant.isidentifier(), "spql_variant", self.spql_variant,
-               "must be a variant name such as 'path' or 'paper'")
         _check(100 <= self.max_ltm_edges <= 10_000_000, "max_ltm_edges", self.max_ltm_edges,
                "must be in [100, 10000000]")
         _check(0 <= self.planning_steps <= 1000, "planning_steps", self.planning_steps,
                "must be in [0, 1000]")
+
+
+#: the action patterns that are learned (robotd/asm/pbig.py), whose repertoires can be set
+LEARNED_PATTERNS = ("move-to-the-position", "turn", "push")
 
 
 def _default_repertoires() -> dict[str, tuple[str, ...]]:
@@ -487,6 +495,15 @@ class AsmConfig:
     plan_explore_choice: Literal["best", "weighted"] = "best"
 
     def __post_init__(self) -> None:
+        for name in self.pattern_actions:
+            if name not in LEARNED_PATTERNS:
+                import difflib  # only for this error message
+
+                close = difflib.get_close_matches(name, LEARNED_PATTERNS, n=1)
+                _check(False, f"pattern_actions.{name}", list(self.pattern_actions[name]),
+                       f"{name!r} is not a learned action pattern (learned: "
+                       f"{', '.join(LEARNED_PATTERNS)})"
+                       + (f"; did you mean {close[0]}?" if close else ""))
         for name, actions in self.pattern_actions.items():
             _check(len(actions) >= 1 and len(set(actions)) == len(actions),
                    f"pattern_actions.{name}", list(actions),

@@ -51,6 +51,16 @@ def test_a_new_object_can_be_added() -> None:
     ({"asm": {"pattern_actions": {"turn": ["spin"]}}},
      "[asm] pattern_actions.turn: no primitive action spin in [actions.primitives]"),
     ({"learn": {"alpha": 0}}, "[learn] alpha = 0.0: must be in (0, 1]"),
+    # what the learner library would refuse later, refused here with the file's name
+    ({"learn": {"spql_variant": "shortest"}},
+     "[learn] spql_variant = 'shortest': expected one of 'path', 'bound', 'paper'"),
+    ({"learn": {"eta": 5.0}}, "[learn] eta = 5.0: must be in (0, 1] for spql_variant 'path'"),
+    ({"learn": {"eta": 0.0, "spql_variant": "bound"}},
+     "[learn] eta = 0.0: must be in (0, 1] for spql_variant 'bound'"),
+    ({"learn": {"eta": 101, "spql_variant": "paper"}}, "must be in [0, 100] for spql_variant"),
+    ({"asm": {"pattern_actions": {"move-to-position": ["moveF"]}}},
+     "'move-to-position' is not a learned action pattern (learned: move-to-the-position, "
+     "turn, push); did you mean move-to-the-position?"),
     ({"actions": {"primitives": {"spin": {"left_mm_s": 1.0}}}},
      "[actions.primitives.spin]: missing key 'right_mm_s'"),
     ({"persist": {"debounce_s": 10, "max_interval_s": 5}},

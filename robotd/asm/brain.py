@@ -31,7 +31,7 @@ from robotd.asm.plans import CHARGED, build_plan
 from robotd.asm.primitives import PrimitiveSet
 from robotd.asm.types import MotorCommand, Observation
 from robotd.config import Config
-from robotd.errors import ConfigError, TableError
+from robotd.errors import TableError
 from robotd.hal.bundle import Outcome
 from robotd.learn import LearnError
 from robotd.vision.statespace import bearing_states, state_space
@@ -115,15 +115,11 @@ class AsmBrain:
         self.episodic = True
 
     def _repertoires(self, named: dict[str, tuple[str, ...]]) -> dict[str, tuple[int, ...]]:
-        """Each learned pattern's primitive indices (``Config`` checked that they exist)."""
+        """Each learned pattern's primitive indices (``Config`` checked the names)."""
         result: dict[str, tuple[int, ...]] = {}
         for name in LEARNED_PBIG:
             actions = named.get(name, self.primitives.names)
             result[name] = tuple(self.primitives.index(a) for a in actions)
-        unknown = sorted(set(named) - set(LEARNED_PBIG))
-        if unknown:
-            raise ConfigError(f"[asm] pattern_actions: {', '.join(unknown)} is not a learned "
-                              f"action pattern (learned: {', '.join(LEARNED_PBIG)})")
         return result
 
     def set_episodic(self, episodic: bool) -> None:

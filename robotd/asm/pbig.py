@@ -43,13 +43,13 @@ from robotd.asm.filters import PbigGeometry
 from robotd.asm.pattern import ActionPattern, HandPattern, LearnedPattern
 from robotd.asm.percept import Percept, angle_diff_deg
 from robotd.asm.search import SearchPattern
-from robotd.config import AsmConfig
+from robotd.config import LEARNED_PATTERNS, AsmConfig
 from robotd.learn.base import TabularLearner
 from robotd.vision.statespace import BearingStates
 
 UNKNOWN_INDEX = -1
 
-LEARNED_PBIG = ("move-to-the-position", "turn", "push")
+LEARNED_PBIG = LEARNED_PATTERNS  # the config checks repertoires against these names
 PBIG_PATTERNS = ("search", *LEARNED_PBIG)
 CHARGE_PATTERNS = ("search-charger", "approach-charger", "dock")
 

@@ -211,10 +211,8 @@ def cmd_pbig(args: argparse.Namespace) -> int:
         raise UsageError(f"--starts must be at least 1, got {args.starts}")
     if args.seeds < 1:
         raise UsageError(f"--seeds must be at least 1, got {args.seeds}")
-    if args.seed < 0:
+    if args.seed is not None and args.seed < 0:
         raise UsageError(f"--seed must not be negative, got {args.seed}")
-    if args.no_learn and args.tables is None and args.learner != "hand":
-        raise UsageError("--no-learn needs --tables FILE (or --learner hand)")
     if args.tables is not None and not Path(args.tables).is_file():
         raise UsageError(f"{args.tables}: no such tables file")
     if args.starts > 2:
@@ -229,9 +227,14 @@ def cmd_pbig(args: argparse.Namespace) -> int:
                              f"(--seeds 1), not {args.seeds}")
         check_output_file("--save-tables", args.save_tables)
     config = load_config(args.config)
-    progress = Progress(args.seeds, f"pbig/{args.learner}")
-    report = run_experiment(config, learner=args.learner, trials=args.trials,
-                            starts=args.starts, seed=args.seed, seeds=args.seeds,
+    # The command line over the config file: [learn] learner and [run] seed are the defaults.
+    learner = args.learner if args.learner is not None else config.learn.learner
+    seed = args.seed if args.seed is not None else config.run.seed
+    if args.no_learn and args.tables is None and learner != "hand":
+        raise UsageError("--no-learn needs --tables FILE (or --learner hand)")
+    progress = Progress(args.seeds, f"pbig/{learner}")
+    report = run_experiment(config, learner=learner, trials=args.trials,
+                            starts=args.starts, seed=seed, seeds=args.seeds,
                             tables=args.tables, learn=not args.no_learn,
                             save_tables=args.save_tables, progress=progress)
     progress.close()

@@ -291,11 +291,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise UsageError(f"--trials must be in [1, 100], got {args.trials}")
     if args.seeds < 1:
         raise UsageError(f"--seeds must be at least 1, got {args.seeds}")
-    if args.seed < 0:
+    if args.seed is not None and args.seed < 0:
         raise UsageError(f"--seed must not be negative, got {args.seed}")
     config = load_config(args.config)
+    seed = args.seed if args.seed is not None else config.run.seed  # [run] seed by default
     progress = Progress(args.seeds, "plan")
-    report = run_experiment(config, trials=args.trials, seed=args.seed, seeds=args.seeds,
+    report = run_experiment(config, trials=args.trials, seed=seed, seeds=args.seeds,
                             progress=progress)
     progress.close()
     if args.json:

@@ -93,3 +93,15 @@ def test_bad_arguments_are_one_line(capsys, args: list[str], message: str) -> No
     assert main(["experiment", "plan", *args]) == 2
     err = capsys.readouterr().err
     assert err.startswith("robotd: error: ") and message in err and err.count("\n") == 1
+
+
+def test_the_seed_comes_from_the_config_unless_given(monkeypatch, tmp_path, short_run) -> None:
+    calls: list[dict[str, Any]] = []
+    monkeypatch.setattr(experiment, "run_experiment",
+                        lambda config, **kwargs: calls.append(kwargs) or short_run)
+    config = tmp_path / "seeded.toml"
+    config.write_text("[run]\nseed = 7\n")
+    assert main(["experiment", "plan", "--config", str(config), "--json"]) == 0
+    assert main(["experiment", "plan", "--config", str(config), "--seed", "3", "--json"]) == 0
+    assert main(["experiment", "plan", "--json"]) == 0  # the built-in [run] seed, 0
+    assert [c["seed"] for c in calls] == [7, 3, 0]

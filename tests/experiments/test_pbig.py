@@ -82,3 +82,28 @@ def test_tables_learned_by_one_robot_do_the_task_on_another(tmp_path: Path,
     assert on_b["success_rate"] == on_a["success_rate"]
     assert on_b["steps_per_pattern"] == on_a["steps_per_pattern"]
     assert [e["steps"] for e in on_b["evaluation"]] == [e["steps"] for e in on_a["evaluation"]]
+
+
+def test_learner_and_seed_come_from_the_config_unless_given(monkeypatch, tmp_path: Path,
+                                                            capsys) -> None:
+    from robotd.cli import main
+    from robotd.experiments import pbig
+
+    calls: list[dict] = []
+
+    def fake(config, **kwargs):
+        calls.append(kwargs)
+        return {"learner": kwargs["learner"]}
+
+    monkeypatch.setattr(pbig, "run_experiment", fake)
+    monkeypatch.setattr(pbig, "_print_table", lambda report: None)
+    config = tmp_path / "q.toml"
+    config.write_text('[learn]\nlearner = "q"\n[run]\nseed = 7\n')
+    assert main(["experiment", "pbig", "--config", str(config)]) == 0
+    assert main(["experiment", "pbig", "--config", str(config), "--learner", "dyna",
+                 "--seed", "2"]) == 0
+    assert main(["experiment", "pbig"]) == 0  # the built-ins: spql, seed 0
+    assert [(c["learner"], c["seed"]) for c in calls] == [("q", 7), ("dyna", 2), ("spql", 0)]
+    # --no-learn without tables is refused for the config's learner too
+    assert main(["experiment", "pbig", "--config", str(config), "--no-learn"]) == 2
+    assert "--no-learn needs --tables FILE" in capsys.readouterr().err
