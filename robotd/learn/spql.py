@@ -21,13 +21,17 @@ goal, and the Q values of the (state, action) pairs on those paths are raised.  
 ``"bound"`` (measured, not recommended)
     The same tree, but ``Q(s, a)`` is raised (never lowered) a fraction ``eta`` toward the
     path's lower bound ``R gamma^(hops-1) prod(reliability)``, which counts every transition
-    off the path as worth nothing.  As good on deterministic problems, poor on noisy ones.
+    off the path as worth nothing.  As good on deterministic problems, poor on noisy ones.  A
+    bound only for rewards that are 0 but at the goals (the common convention): step costs
+    on the way are not in it, so with them it overestimates.
 
 ``"paper"`` (Fig. 3, literally)
     Shortest paths in hops to this goal; ``Q(s, a) <- (1 + eta) Q(s, a)`` on them.  A product
     cannot raise a value that is still 0, and from ``q_init = 0`` only the pairs Q-learning has
     already reached are > 0, so the boost sharpens what the backups found without spreading it.
-    A safety clamp keeps repeated boosts below ``max reward / (1 - gamma)``.
+    A safety clamp keeps repeated boosts below ``max reward / (1 - gamma)``, and a value the
+    product would lower (a negative one, with step costs) is left as it is: the paper's
+    rewards are positive, and a boost that lowers the path's values steers away from it.
 
 (Fig. 3 prints the backup as ``Q += alpha [gamma max Q(s', .) - Q]``, without the reward;
 with it a reward could never enter Q, so this is read as the usual ``r + gamma max Q``.)
@@ -149,13 +153,21 @@ class SPQL(TabularLearner):
 
         A goal's start cost makes ``exp(-cost)`` of a state ``k`` hops away
         ``R gamma^(k-1) prod(reliability)``: the reward comes on the last hop, which is not
-        discounted.  A goal whose mean reward is not positive starts at cost 0.
+        discounted.  A goal whose mean reward is not positive (a threshold below 0, a goal
+        that stopped paying) starts at cost 0 for ``"path"``, whose backups use the real
+        rewards, and is no goal at all for ``"bound"``: there is no positive value to raise
+        anything toward.
         """
         hop_cost = self._hop_cost()
         sources: dict[State, float] = {}
         for goal in self._goals:
             mean = self.rewards.mean(goal)
-            sources[goal] = -math.log(mean) - hop_cost if mean > 0 else 0.0
+            if mean > 0:
+                sources[goal] = -math.log(mean) - hop_cost
+            elif self.variant == "path":
+                sources[goal] = 0.0
+        if not sources:
+            return ShortestPaths([], {}, {}, 0)
         return self.ltm.shortest_paths(sources, hop_cost, weighted=self.reliability_weighted,
                                        max_cost=-math.log(self.min_boost))
 
@@ -195,8 +207,12 @@ class SPQL(TabularLearner):
         factor = 1.0 + self.eta
         for state, (action, _) in paths.tree.items():
             q_row, _ = self._table.rows(state)
-            q_row[action] = min(factor * q_row[action], ceiling)
-            self.n_updates += 1
+            # A boost raises or does nothing: (1 + eta) Q would lower a negative value (step
+            # costs), steering the greedy policy off the very path it means to favour.
+            boosted = min(factor * q_row[action], ceiling)
+            if boosted > q_row[action]:
+                q_row[action] = boosted
+                self.n_updates += 1
 
     # --- episodes -----------------------------------------------------------------------------
 

@@ -78,6 +78,29 @@ def test_paper_variant_boosts_stay_bounded():
     assert agent.q_values("s")[0] <= 1.0 / (1 - 0.9) + 1e-9
 
 
+def test_paper_variant_never_lowers_a_value():
+    # Step costs make Q negative; (1 + eta) Q would push the path's pairs below the others.
+    agent = SPQL(n_actions=2, gamma=0.9, alpha=0.5, variant="paper", eta=0.5)
+    agent.update(0, 1, -0.1, 1, False)  # right, toward the goal: Q(0, 1) = -0.05
+    agent.update(0, 0, -0.1, 0, False)  # into the wall: Q(0, 0) = -0.05
+    agent.update(1, 1, 1.0, "G", True)  # the goal: a pass over 0 -> 1 -> G
+    assert agent.q_values(0) == pytest.approx([-0.05, -0.05])  # not -0.075 on the path
+    assert agent.q_values(1)[1] == pytest.approx(0.5 * 1.5)  # a positive value is raised
+
+
+def test_bound_variant_raises_nothing_toward_a_goal_that_does_not_pay():
+    # A threshold below 0 makes a goal of an entry paying 0; the bound would be exp(0) = 1.
+    for variant in ("bound", "path"):
+        agent = SPQL(n_actions=2, gamma=0.9, alpha=0.1, variant=variant, reward_threshold=-0.5)
+        for _ in range(3):
+            agent.update(0, 0, -1.0, 1, False)
+            agent.update(1, 0, 0.0, 2, True)
+        assert agent.goals == [2]
+        assert agent.q_values(1)[0] == pytest.approx(0.0), variant  # its true value
+        assert agent.q_values(0)[0] < 0.0, variant  # a step cost and nothing after it
+    assert agent.q_values(0)[0] == pytest.approx(-1.0)  # path: the model's backup, exactly
+
+
 def test_rewards_at_or_below_the_threshold_make_no_goal():
     agent = SPQL(n_actions=2, reward_threshold=0.5)
     agent.update(0, 0, 0.5, 1, True)
