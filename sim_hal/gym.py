@@ -6,10 +6,14 @@ Importing this module registers the env (Gymnasium is the optional extra ``gym``
     import sim_hal.gym  # noqa: F401  (registers robotd/PBIG-v0)
     env = gymnasium.make("robotd/PBIG-v0", obs="state")
 
-**Actions**: ``Discrete(9)``, the daemon's primitive motor actions (``robotd.config``'s
-``[actions.primitives]``, the paper's Fig. 8a names), in this order: moveF, moveFFL, moveFFR,
-moveFL, moveFR, turnL, turnR, turnLL, turnRR.  Each is held for ``action_duration_s`` (0.5 s) of
-simulated time, so one step is one primitive action.  The head stays at pan 0, the default tilt.
+**Actions**: ``Discrete(n)``, the daemon's primitive motor actions (``robotd.config``'s
+``[actions.primitives]``, the paper's Fig. 8a names; ``actions=`` an ``ActionsConfig`` for
+other ones, e.g. ``load_config(path).actions``), in their order; the built-in nine are moveF,
+moveFFL, moveFFR, moveFL, moveFR, turnL, turnR, turnLL, turnRR.  Each is held for its own
+``duration_s`` (0.5 s each, built in) of simulated time, or for ``action_duration_s`` if that
+is given, so one step is one primitive action.  The head stays at pan 0, the default tilt.
+A step after the episode terminated raises ``ResetNeeded`` (a loop that forgot to reset would
+count the same success again and again).
 
 **Observations** (``obs=``):
 
@@ -68,7 +72,7 @@ class PBIGEnv(gymnasium.Env[Observation, np.int64]):
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 2}  # noqa: RUF012
 
     def __init__(self, *, obs: str = "image", width_px: int = 160, height_px: int = 120,
-                 hfov_deg: float = 60.0, action_duration_s: float = 0.5, start: int = 0,
+                 hfov_deg: float = 60.0, action_duration_s: float | None = None, start: int = 0,
                  noise: float = 3.0, lighting: float = 1.0, slip: float = 1.0,
                  escape_penalty: float = 1.0, bgr: bool = False,
                  actions: ActionsConfig | None = None,
@@ -77,13 +81,16 @@ class PBIGEnv(gymnasium.Env[Observation, np.int64]):
             raise SimInputError(f"obs={obs!r} is not one of {', '.join(OBS_MODES)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise SimInputError(f"render_mode={render_mode!r} is not None or 'rgb_array'")
-        if not 0.01 <= action_duration_s <= 10.0:
+        if action_duration_s is not None and not 0.01 <= action_duration_s <= 10.0:
             raise SimInputError(f"action_duration_s={action_duration_s} is not in [0.01, 10]")
         if not escape_penalty >= 0:
             raise SimInputError(f"escape_penalty={escape_penalty} must not be negative")
         primitives = (actions or ActionsConfig()).primitives
         self.action_names = tuple(primitives)
         self._wheel_speeds = [(p.left_mm_s, p.right_mm_s) for p in primitives.values()]
+        # How long each is held: its own duration, unless one is given for all.
+        self._durations_s = [float(action_duration_s) if action_duration_s is not None
+                             else p.duration_s for p in primitives.values()]
         try:
             camera = PinholeCamera(width_px, height_px, hfov_deg)
             world_params = WorldParams(physics=PhysicsParams(slip=slip), lighting=lighting,
@@ -93,13 +100,14 @@ class PBIGEnv(gymnasium.Env[Observation, np.int64]):
             raise SimInputError(str(exc)) from None
         self.obs_mode = obs
         self.render_mode = render_mode
-        self.action_duration_s = float(action_duration_s)
+        self.action_duration_s = action_duration_s
         self.escape_penalty = float(escape_penalty)
         self._bgr = bool(bgr)
         self._camera = camera
         self._world_params = world_params
         self._render_params = render_params
         self._world: World | None = None  # built on the first reset
+        self._terminated = False
         self._renderer: Renderer | None = None
         self.action_space = spaces.Discrete(len(self._wheel_speeds))
         image_space = spaces.Box(0, 255, (height_px, width_px, 3), np.uint8)
@@ -127,18 +135,23 @@ class PBIGEnv(gymnasium.Env[Observation, np.int64]):
         self._world.np_random = self.np_random
         self._world.reset(options=world_options)
         self._world.set_head_target(0.0, self._world_params.default_tilt_deg)
+        self._terminated = False
         return self._observe(), self._info()
 
     def step(self, action: np.int64 | int,
              ) -> tuple[Observation, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Hold one primitive action for ``action_duration_s``."""
+        """Hold one primitive action for its duration (see the module docstring)."""
         world = self.world
-        if not self.action_space.contains(action):
+        if self._terminated:
+            raise gymnasium.error.ResetNeeded("the episode terminated: call reset() first")
+        if isinstance(action, (bool, np.bool_)) or not self.action_space.contains(action):
             raise SimInputError(f"action {action!r} is not in {self.action_space}")
-        left, right = self._wheel_speeds[int(action)]
+        index = int(action)
+        left, right = self._wheel_speeds[index]
         world.set_wheel_speeds(left, right)
-        world.step(self.action_duration_s)
+        world.step(self._durations_s[index])
         outcome = world.outcome()
+        self._terminated = outcome is not None
         reward = (1.0 if outcome is Outcome.SUCCESS else
                   -self.escape_penalty if outcome is Outcome.ESCAPE else 0.0)
         return self._observe(), reward, outcome is not None, False, self._info()

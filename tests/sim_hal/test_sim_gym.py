@@ -8,7 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import sim_hal.gym as pbig
-from robotd.config import ActionsConfig
+from robotd.config import ActionsConfig, PrimitiveActionConfig
 from robotd.errors import HalError
 
 
@@ -48,6 +48,35 @@ def test_pushing_the_box_into_the_goal_earns_plus_one() -> None:
     assert terminated and not truncated
     assert total == 1.0
     assert info["outcome"] == "success"
+    with pytest.raises(gymnasium.error.ResetNeeded):  # not the same success again
+        env.step(0)
+    env.reset(seed=1)
+    env.step(0)  # a reset starts over
+    env.close()
+
+
+def test_each_primitive_is_held_for_its_own_duration() -> None:
+    actions = ActionsConfig(primitives={
+        "moveF": PrimitiveActionConfig(200.0, 200.0),
+        "creep": PrimitiveActionConfig(100.0, 100.0, duration_s=0.25),
+    })
+    env = pbig.PBIGEnv(obs="state", slip=0.0, actions=actions)
+    assert env.action_space == gymnasium.spaces.Discrete(2)
+    moved = []
+    for action in (0, 1):
+        env.reset(seed=1, options={"start": 1, "robot_pose": (1.0, 0.8, 90.0),
+                                   "box_pose": (0.3, 1.7, 0.0)})
+        before = env.world.ground_truth()["robot"]
+        env.step(action)
+        after = env.world.ground_truth()["robot"]
+        moved.append(float(np.hypot(after["x_m"] - before["x_m"], after["y_m"] - before["y_m"])))
+        assert env.world.time_s == pytest.approx((0.5, 0.25)[action], abs=0.02)
+    assert moved[1] == pytest.approx(moved[0] / 4, rel=0.3)  # half the speed, half the time
+    # one duration for all, when given
+    env = pbig.PBIGEnv(obs="state", actions=actions, action_duration_s=1.0)
+    env.reset(seed=1)
+    env.step(1)
+    assert env.world.time_s == pytest.approx(1.0, abs=0.02)
     env.close()
 
 
@@ -113,4 +142,6 @@ def test_bad_actions_and_steps_before_reset_are_refused() -> None:
     n = len(ActionsConfig().primitives)
     with pytest.raises(ValueError, match=f"action {n}"):
         env.step(n)
+    with pytest.raises(ValueError, match="action True"):  # a bool is not an action index
+        env.step(True)  # type: ignore[arg-type]
     env.close()
