@@ -188,6 +188,13 @@ class PanTilt(Device):
         self._require_open()
         return self._angles()
 
+    @property
+    def measured(self) -> bool:
+        """Whether :meth:`angles` is a measurement now.  A backend that has none (a board that
+        has not answered) returns the commanded target instead, which a check must not take
+        for the head having moved."""
+        return True
+
     @abc.abstractmethod
     def _set_angles(self, pan_deg: float, tilt_deg: float) -> None:
         """Backend primitive; the angles are finite and within the limits."""

@@ -147,11 +147,16 @@ class Checker:
             target = pantilt.set_angles(pan, tilt)
 
             def reached(target: tuple[float, float] = target) -> bool:
+                if not pantilt.measured:  # the commanded angles would "reach" at once
+                    return False
                 now = pantilt.angles()
                 return (abs(now[0] - target[0]) <= ANGLE_TOLERANCE_DEG
                         and abs(now[1] - target[1]) <= ANGLE_TOLERANCE_DEG)
 
             if not self._wait(reached, SERVO_TIMEOUT_S):
+                if not pantilt.measured:
+                    why = pantilt.fault or "the board has not reported the head's angles"
+                    return CheckResult("pantilt", False, f"no measured angles: {why}")
                 got = pantilt.angles()
                 return CheckResult("pantilt", False, f"did not reach pan {target[0]:.1f} "
                                    f"tilt {target[1]:.1f} in {SERVO_TIMEOUT_S:g} s (at "

@@ -111,6 +111,11 @@ class SerialPanTilt(PanTilt):
         return status.pan_cdeg / 100.0, status.tilt_cdeg / 100.0
 
     @property
+    def measured(self) -> bool:
+        """A status from the board, on a link without a fault."""
+        return self.link.fault is None and self.link.snapshot().status is not None
+
+    @property
     def fault(self) -> str | None:
         """The link's fault, else the board's servo fault."""
         return self.link.fault or _board_fault(self.link.snapshot(), {

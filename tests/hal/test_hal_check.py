@@ -87,6 +87,40 @@ def test_a_missing_board_still_checks_the_camera(quick, tmp_path, video, capsys)
     assert lines[-1] == "FAILED: 2/3"
 
 
+def test_a_board_that_never_answers_fails_the_head_too(quick, video, capsys) -> None:
+    # The serial backend reports the commanded angles while it has no status: that must not
+    # pass for a head that moved.
+    import os
+    import threading
+
+    controller, device = os.openpty()
+    stop = threading.Event()
+
+    def swallow() -> None:  # read everything, answer nothing
+        while not stop.is_set():
+            try:
+                os.read(controller, 4096)
+            except OSError:
+                return
+
+    reader = threading.Thread(target=swallow, daemon=True)
+    reader.start()
+    try:
+        code = cli.main(["hal", "check", "--hal", f"serial://{os.ttyname(device)}",
+                         "--camera", video, "--json"])
+    finally:
+        stop.set()
+        os.close(device)
+        os.close(controller)
+        reader.join(timeout=2)
+    report = json.loads(capsys.readouterr().out)
+    by_name = {c["name"]: c for c in report["checks"]}
+    assert code == 1
+    assert not by_name["ping"]["ok"]
+    assert not by_name["pantilt"]["ok"]
+    assert "no measured angles" in by_name["pantilt"]["detail"]
+
+
 def test_a_bad_url_is_a_one_line_usage_error(capsys) -> None:
     code = cli.main(["hal", "check", "--hal", "serial:///dev/ttyUSB0?baud=7"])
     captured = capsys.readouterr()
