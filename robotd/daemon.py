@@ -413,7 +413,7 @@ class Daemon:
             "tick_ms_p99": round(summary["p99"], 4),
             "cpu_pct": round(self._cpu.percent(), 2),
             "rss_kb": _rss_kb(),
-            "faults": _dedupe_faults(self._faults),
+            "faults": dict(self._faults),
             "mode": self.brain.mode if self.brain else "",
             "paused": self.paused,
             "battery_v": None if power is None else round(power.voltage_v, 3),
@@ -513,14 +513,6 @@ class _CpuMeter:
             self._last = 100.0 * (cpu - self._cpu) / (wall - self._wall)
             self._wall, self._cpu = wall, cpu
         return self._last
-
-
-def _dedupe_faults(faults: dict[str, str]) -> dict[str, str]:
-    """One entry per distinct fault: a serial link fault is every board device's fault."""
-    by_detail: dict[str, list[str]] = {}
-    for device, detail in faults.items():
-        by_detail.setdefault(detail, []).append(device)
-    return {"+".join(sorted(devices)): detail for detail, devices in by_detail.items()}
 
 
 def _rss_kb() -> int:

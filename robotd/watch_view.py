@@ -64,7 +64,12 @@ def _faults(message: dict[str, Any]) -> str:
     faults = _get(message, "faults", dict)
     if faults is None:
         return "?"
-    return "; ".join(f"{k}: {v}" for k, v in faults.items()) or "-"
+    # One entry per distinct fault: a serial link's fault is every board device's fault.
+    by_detail: dict[str, list[str]] = {}
+    for device, detail in faults.items():
+        by_detail.setdefault(str(detail), []).append(str(device))
+    return "; ".join(f"{'+'.join(sorted(devices))}: {detail}"
+                     for detail, devices in by_detail.items()) or "-"
 
 
 def _battery(message: dict[str, Any]) -> str:

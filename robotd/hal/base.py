@@ -190,9 +190,11 @@ class PanTilt(Device):
 
     @property
     def measured(self) -> bool:
-        """Whether :meth:`angles` is a measurement now.  A backend that has none (a board that
-        has not answered) returns the commanded target instead, which a check must not take
-        for the head having moved."""
+        """Whether :meth:`angles` is a measurement now.
+
+        A backend that has none (a board that has not answered) returns the commanded target
+        instead, which a check must not take for the head having moved.
+        """
         return True
 
     @abc.abstractmethod

@@ -2,7 +2,7 @@
 
 URL: ``file:///path/run.avi?loop=1&fps=15``.  ``fps`` defaults to the file's own rate (and to
 the configured camera rate if the file does not say).  Without ``loop`` the camera reports
-``camera: end of recording`` after the last frame and returns no more frames.
+``end of recording`` after the last frame and returns no more frames.
 
 Frame *n* is shown from ``start + n / fps`` on the daemon's clock, so a replay in a ``--fast``
 run (simulated time) shows the same frames at the same ticks as one in real time.  That is
@@ -53,7 +53,8 @@ class FileCamera(Camera):
 
     def _open(self) -> None:
         if not os.path.isfile(self.path):
-            raise HalError(f"cannot open camera recording {self.path}: no such file")
+            why = "a folder, not a video file" if os.path.isdir(self.path) else "no such file"
+            raise HalError(f"cannot open camera recording {self.path}: {why}")
         cap = self._open_capture()
         file_fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
         if self._fps_override is None and math.isfinite(file_fps) and 0 < file_fps <= 240:
@@ -88,7 +89,7 @@ class FileCamera(Camera):
 
     @property
     def fault(self) -> str | None:
-        """``camera: end of recording`` once a non-looping replay is over."""
+        """``end of recording`` once a non-looping replay is over."""
         return self._fault
 
     def _latest(self) -> Frame | None:
@@ -123,14 +124,14 @@ class FileCamera(Camera):
             ok = cap.grab()
         if not ok:
             self._ended = True
-            self._fault = "camera: end of recording"
+            self._fault = "end of recording"
             return False
         self._file_index += 1
         if decode:
             ok, image = cap.retrieve()
             if not ok or image is None:
                 self._ended = True
-                self._fault = "camera: recording is corrupt"
+                self._fault = "recording is corrupt"
                 return False
             self._frame = Frame(self._fit(image), self._start_s + (self._index + 1) / self.fps,
                                 self._index + 1)

@@ -177,6 +177,8 @@ def decode_body(encoded: bytes | bytearray) -> RawFrame | BadFrame:
         body = cobs_decode(encoded)
     except ProtocolError:
         return BadFrame("cobs", len(encoded))
+    if len(body) > MAX_BODY_BYTES:  # COBS adds one byte to a body this short: 65 is too long
+        return BadFrame("long", len(encoded))
     if len(body) < _HEADER.size + _CRC.size:
         return BadFrame("short", len(encoded))
     (crc,) = _CRC.unpack_from(body, len(body) - _CRC.size)

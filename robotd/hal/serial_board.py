@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from robotd.clock import SimClock
 from robotd.errors import HalError
 from robotd.hal import protocol as p
 from robotd.hal.base import Drive, Odometry, PanTilt, PanTiltLimits, Power, PowerStatus
@@ -179,7 +180,15 @@ def link_from_url(url: HalUrl, settings: HalSettings,
     status_hz = url.get_float("status_hz", base.status_hz, minimum=0.0, maximum=200.0)
     reply_ms = url.get_int("reply_timeout_ms", round(base.reply_timeout_s * 1000),
                            minimum=100, maximum=10000)
-    timing = dataclasses.replace(base, status_hz=status_hz, reply_timeout_s=reply_ms / 1000.0)
+    reply_s = reply_ms / 1000.0
+    if 0 < status_hz < 2.0 / reply_s:
+        # The link declares a fault when no status came for the reply time-out: a slower
+        # stream would fault between two statuses, every time.
+        raise HalError(f"HAL URL {url.text!r}: status_hz={status_hz:g} sends a status every "
+                       f"{1 / status_hz:g} s, slower than the reply time-out of {reply_s:g} s "
+                       f"allows: give at least {2.0 / reply_s:g} Hz, a longer "
+                       f"reply_timeout_ms, or status_hz=0 (poll)")
+    timing = dataclasses.replace(base, status_hz=status_hz, reply_timeout_s=reply_s)
     return SerialLink(port_of(url), baud=baud, clock=settings.clock, timing=timing,
                       trace=url.get_bool("trace", settings.trace))
 
@@ -187,6 +196,9 @@ def link_from_url(url: HalUrl, settings: HalSettings,
 def create_robot(url: HalUrl, settings: HalSettings, *,
                  timing: LinkTiming | None = None) -> Hal:
     """The registry's factory for ``serial://``: the board's three devices and a camera."""
+    if isinstance(settings.clock, SimClock):
+        raise HalError(f"HAL URL {url.text!r}: a real board runs in real time; it cannot run "
+                       "on simulated time (drop --fast)")
     link = link_from_url(url, settings, timing)
     camera = create_camera(url.get_str("camera", DEFAULT_CAMERA_URL), settings)
     return Hal(

@@ -87,7 +87,13 @@ class _Pending:
     frame: bytes
     deadline_s: float
     since_s: float  # when the oldest unacknowledged command of this type was first sent
+    sent_s: float  # when this one went out
+    superseded: tuple[int, ...] = ()  # seqs of the unanswered ones it replaced, oldest first
     tries: int = 1
+
+
+#: superseded seqs remembered per command type (a keepalive every 100 ms: 0.8 s of them)
+_SUPERSEDED_KEPT = 8
 
 
 class CommandTracker:
@@ -95,7 +101,9 @@ class CommandTracker:
 
     A newer command supersedes the outstanding one of its type (only the latest wheel speeds
     matter) but keeps the time the first unacknowledged one went out, so a keepalive stream
-    that is never acknowledged still becomes a fault.
+    that is never acknowledged still becomes a fault.  An answer to a superseded one (a board
+    slower to answer than the keepalive period) proves the board alive: the wait then counts
+    from the newest one's sending.
     """
 
     def __init__(self, timing: LinkTiming) -> None:
@@ -110,14 +118,21 @@ class CommandTracker:
         """A command that expects an answer went out."""
         old = self._pending.get(msg_type)
         since = old.since_s if old is not None else now
-        self._pending[msg_type] = _Pending(seq, frame, now + self.timing.ack_timeout_s, since)
+        superseded = (*old.superseded, old.seq)[-_SUPERSEDED_KEPT:] if old is not None else ()
+        self._pending[msg_type] = _Pending(seq, frame, now + self.timing.ack_timeout_s, since,
+                                           now, superseded)
 
     def acknowledged(self, msg_type: int, seq: int) -> bool:
         """An answer arrived; True if it answers the outstanding command of its type."""
         pending = self._pending.get(msg_type)
-        if pending is not None and pending.seq == seq:
+        if pending is None:
+            return False
+        if pending.seq == seq:
             del self._pending[msg_type]
             return True
+        if seq in pending.superseded:  # late, for one the newest replaced: the board is alive
+            pending.since_s = max(pending.since_s, pending.sent_s)
+            pending.superseded = pending.superseded[pending.superseded.index(seq) + 1:]
         return False
 
     def overdue(self, now: float) -> int | None:

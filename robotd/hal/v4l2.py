@@ -107,7 +107,7 @@ class V4l2Camera(Camera):
         if not self._is_open:
             return None
         if frame is not None and self._clock.monotonic() - frame.stamp_s > self.timing.stale_s:
-            return f"camera: no frame for {self.timing.stale_s:g} s"
+            return f"no frame for {self.timing.stale_s:g} s"
         return None
 
     def _latest(self) -> Frame | None:
@@ -153,7 +153,7 @@ class V4l2Camera(Camera):
             failures += 1
             if failures >= self.timing.failed_reads:
                 failures = 0
-                self._lost("camera: device lost (reconnecting)")
+                self._lost("device lost (reconnecting)")
             else:
                 self._stop.wait(0.01)
         self._release()
@@ -192,7 +192,7 @@ class V4l2Camera(Camera):
             cap = None
         if cap is None:
             with self._lock:
-                self._fault = f"camera: cannot open {self.device} (reconnecting)"
+                self._fault = f"cannot open {self.device} (reconnecting)"
             return
         self.reconnects += 1
         self._cap = cap

@@ -52,6 +52,6 @@ def test_a_fault_and_its_recovery_are_events_and_show_in_health(tmp_path: Path) 
     assert {e["data"]["device"] for e in faults} == {"drive", "power"}
     assert sum(e["kind"] == "recovered" for e in events) == 2
     healths = [p["faults"] for t, p in messages if t == "health"]
-    # one entry per distinct fault: a link fault is every board device's fault
-    assert {"drive+power": fault["drive"]} in healths
+    # device -> what is wrong, each device its own key (a link fault is every board device's)
+    assert {"drive": fault["drive"], "power": fault["power"]} in healths
     assert healths[-1] == {}

@@ -67,7 +67,7 @@ def test_without_loop_the_recording_ends(tmp_path, clock, sim_settings) -> None:
         assert last is not None and last.seq == 4
         clock.advance(0.1)
         assert camera.latest() is None
-        assert camera.fault == "camera: end of recording"
+        assert camera.fault == "end of recording"
 
 
 def test_loop_replays_from_the_start_with_seq_still_increasing(tmp_path, clock,
@@ -110,6 +110,8 @@ def test_a_long_stall_skips_ahead_instead_of_grabbing_a_backlog(tmp_path, clock,
 def test_bad_files_are_one_line_errors(tmp_path, sim_settings) -> None:
     with pytest.raises(HalError, match="no such file"):
         create_camera(f"file://{tmp_path}/none.avi", sim_settings).open()
+    with pytest.raises(HalError, match="a folder, not a video file"):
+        create_camera(f"file://{tmp_path}", sim_settings).open()
     junk = tmp_path / "junk.avi"
     junk.write_bytes(b"not a video at all" * 100)
     with pytest.raises(HalError, match=r"junk\.avi"):

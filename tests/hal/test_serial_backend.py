@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 
 import pytest
 
+from robotd.clock import SimClock
 from robotd.errors import HalError
 from robotd.hal import protocol as p
 from robotd.hal.registry import create_hal
@@ -35,10 +37,25 @@ def test_port_of(url: str, port: str) -> None:
     ("serial:///dev/ttyUSB0?status_hz=-1", "outside"),
     ("serial:///dev/ttyUSB0?reply_timeout_ms=5", "outside"),
     ("serial:///dev/ttyUSB0?camera=nope://x", "no camera backend"),
+    # a status every 0.5 s would fault a link whose reply time-out is 0.5 s, every time
+    ("serial:///dev/ttyUSB0?status_hz=2", "give at least 4 Hz"),
+    ("serial:///dev/ttyUSB0?status_hz=2&reply_timeout_ms=900", "give at least 2.2"),
 ])
 def test_bad_urls_are_one_line_errors(url: str, message: str, settings) -> None:
     with pytest.raises(HalError, match=message):
         create_hal(url, settings)
+
+
+def test_a_slow_stream_with_a_long_enough_time_out_and_polling_are_fine(settings) -> None:
+    for url in ("serial:///dev/x?status_hz=2&reply_timeout_ms=1000",
+                "serial:///dev/x?status_hz=0"):
+        link_from_url(HalUrl.parse(url), settings)
+
+
+def test_a_real_board_refuses_simulated_time(settings) -> None:
+    fast = dataclasses.replace(settings, clock=SimClock())
+    with pytest.raises(HalError, match="drop --fast"):
+        create_hal("serial:///dev/ttyUSB0", fast)
 
 
 def test_url_parameters_reach_the_link(settings) -> None:

@@ -86,6 +86,16 @@ def test_encode_refuses_an_oversized_frame() -> None:
         p.encode_frame(p.MsgType.PING, 0, bytes(100))
 
 
+def test_the_largest_payload_decodes_and_one_byte_more_does_not() -> None:
+    # 60 payload bytes is the protocol's limit both ways: what encode refuses, decode refuses.
+    largest = p.encode_frame(p.MsgType.PING, 1, bytes(range(1, 61)))
+    assert p.FrameReader().feed(largest) == [p.RawFrame(p.MsgType.PING, 1, bytes(range(1, 61)))]
+    body = bytes([p.MsgType.PING, 1, *range(1, 62)])  # 61 payload bytes, built by hand
+    too_long = p.cobs_encode(body + p.crc16_ccitt(body).to_bytes(2, "little")) + p.DELIMITER
+    [bad] = p.FrameReader().feed(too_long)
+    assert isinstance(bad, p.BadFrame) and bad.reason == "long"
+
+
 def test_status_round_trips_with_explicit_widths() -> None:
     status = p.Status(uptime_ms=123456, left_ticks=-5, right_ticks=2**31 - 1,
                       ticks_per_100mm=200, pan_cdeg=-9000, tilt_cdeg=2000, battery_mv=8123,

@@ -64,6 +64,22 @@ def test_a_superseded_command_keeps_its_first_send_time() -> None:
     assert tracker.next_deadline() == pytest.approx(0.5)
 
 
+def test_a_board_slower_than_the_keepalives_is_no_fault() -> None:
+    # Each command answered 0.12 s after it went out, a keepalive every 0.1 s: every answer
+    # is for a command the next one has replaced, but the board is answering.
+    tracker = CommandTracker(LinkTiming(reply_timeout_s=0.5))
+    for step in range(30):
+        now = step * 0.1
+        tracker.sent(p.MsgType.SET_WHEELS, step, b"w", now)
+        if step >= 2:
+            assert not tracker.acknowledged(p.MsgType.SET_WHEELS, step - 2)  # late, superseded
+        assert tracker.overdue(now + 0.05) is None, step
+    # it stops answering: a fault 0.5 s after the newest command (sent at 2.9 s, when the
+    # last answer came)
+    assert tracker.overdue(2.9 + 0.45) is None
+    assert tracker.overdue(2.9 + 0.51) == p.MsgType.SET_WHEELS
+
+
 def test_a_burst_of_bad_frames_is_a_fault_a_stray_one_is_not() -> None:
     window = BadFrameWindow(LinkTiming(bad_frame_limit=3, bad_frame_window_s=1.0))
     assert window.add(0.0, "crc") is None

@@ -112,7 +112,7 @@ def test_the_camera_vanishing_and_coming_back(device_path, wait_for) -> None:
         dev.present = False
         assert wait_for(lambda: camera.fault is not None)
         assert camera.latest() is None  # no stale picture handed out as if it were live
-        assert wait_for(lambda: camera.fault == f"camera: cannot open {device_path} "
+        assert wait_for(lambda: camera.fault == f"cannot open {device_path} "
                                                 "(reconnecting)")
         # Reopen attempts back off: 20 ms, 40 ms, 80 ms, then 100 ms apart.
         assert wait_for(lambda: len(dev.open_times) >= 5)
@@ -129,7 +129,7 @@ def test_a_read_that_hangs_shows_as_a_stale_camera(device_path, wait_for) -> Non
     with _camera(device_path, dev) as camera:
         assert wait_for(lambda: camera.latest() is not None)
         dev.hang.set()
-        assert wait_for(lambda: camera.fault == "camera: no frame for 0.3 s")
+        assert wait_for(lambda: camera.fault == "no frame for 0.3 s")
         assert camera.latest() is None
         dev.hang.clear()
         dev.unhang.set()

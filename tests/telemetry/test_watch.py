@@ -293,6 +293,12 @@ def test_json_mapping_and_the_fleet_table():
     assert rows["r2"][1] == "5.5s STALE" and rows["r2"][-1].startswith("fault: camera")
     screen = view.render(now_s=10.5, width=60)
     assert all(len(line) <= 60 for line in screen.splitlines())
+    # health.faults names each device; the view says a shared fault once
+    link = "serial: no reply for 0.5 s (reconnecting)"
+    view.update("health", {"robot": "r1", "seq": 2, **example_fields("health"),
+                           "faults": {"power": link, "drive": link, "camera": "gone"}},
+                now_s=10.6)
+    assert "drive+power: " + link + "; camera: gone" in view.rows(now_s=10.6)[0]
 
 
 def test_ctrl_c_ends_watch_cleanly(publisher, clock):
