@@ -265,10 +265,14 @@ class ControlServer:
         else:
             envelope, body = [identity], rest
         if len(body) != 1:
-            reply = _error(f"a request is one msgpack frame, got {len(body)}")
+            reply = _error(f"a request is one msgpack frame, got {len(body)}",
+                           **_echo(body[0].bytes if body else b""))
         elif len(body[0]) > self.config.max_request_bytes:
-            reply = _error(f"request of {len(body[0])} bytes is over the limit of "
-                           f"{self.config.max_request_bytes}")
+            # Its id is read back for the reply while that stays cheap (4x the limit).
+            size = len(body[0])
+            echo = _echo(body[0].bytes) if size <= 4 * self.config.max_request_bytes else {}
+            reply = _error(f"request of {size} bytes is over the limit of "
+                           f"{self.config.max_request_bytes}", **echo)
         else:
             reply = self._dispatch(body[0].bytes, _user_id(body[0]))
         if not reply.get("ok"):
@@ -298,9 +302,10 @@ class ControlServer:
         extra: dict[str, Any] = {}
         request_id = request.get("id")
         if request_id is not None:
-            if (isinstance(request_id, bool) or not isinstance(request_id, int | str)
-                    or (isinstance(request_id, str) and len(request_id) > _MAX_ID_CHARS)):
-                return _error("'id' must be an integer or a short string")
+            if not _valid_id(request_id):
+                cmd_named = request.get("cmd")
+                named = {"cmd": cmd_named[:40]} if isinstance(cmd_named, str) else {}
+                return _error("'id' must be an integer or a short string", **named)
             extra["id"] = request_id
         cmd = request.get("cmd")
         if not isinstance(cmd, str):
@@ -350,6 +355,30 @@ class ControlServer:
         return {"requests": self.requests, "errors": self.errors,
                 "replies_dropped": self.replies_dropped,
                 "clients_refused": self._zap.denied if self._zap is not None else 0}
+
+
+def _valid_id(value: object) -> bool:
+    return not isinstance(value, bool) and (
+        isinstance(value, int) or (isinstance(value, str) and len(value) <= _MAX_ID_CHARS))
+
+
+def _echo(raw: bytes) -> dict[str, Any]:
+    """The ``id`` and ``cmd`` of a request refused before it was read, where they can be read.
+
+    A client that matches replies to requests by ``id`` must get even those refusals back.
+    """
+    try:
+        request = msgpack.unpackb(raw, raw=False, strict_map_key=False)
+    except Exception:  # not msgpack at all: nothing to echo
+        return {}
+    if not isinstance(request, dict):
+        return {}
+    echo: dict[str, Any] = {}
+    if _valid_id(request.get("id")):
+        echo["id"] = request["id"]
+    if isinstance(request.get("cmd"), str):
+        echo["cmd"] = request["cmd"][:40]
+    return echo
 
 
 def _user_id(frame: zmq.Frame) -> str:

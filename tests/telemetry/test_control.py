@@ -135,6 +135,7 @@ def test_invalid_requests_get_error_replies(served, message, error):
     ([b"", b"a", b"b"], "one msgpack frame, got 2"),
     ([b"x", b"y", b"z"], "one msgpack frame, got 3"),
     ([msgpack.packb({"cmd": "status", "id": [1]})], "'id' must be an integer"),
+    ([msgpack.packb({"cmd": "status", "id": 1.5})], "'id' must be an integer"),
     ([b"\x91" * 5000], "not msgpack"),  # 5000 nested arrays: recursion, not a crash
 ])
 def test_malformed_frames_get_error_replies(served, frames, error):
@@ -143,6 +144,8 @@ def test_malformed_frames_get_error_replies(served, frames, error):
         reply = client.request_raw(frames)
         assert reply["ok"] is False and error in reply["error"], reply
         assert client.call("status")["ok"]
+    if "'id'" in error:  # a request that named its command has it echoed, even so
+        assert reply["cmd"] == "status"
 
 
 def test_a_request_over_the_limit_gets_an_error_and_a_huge_one_is_dropped(tmp_path):
@@ -156,6 +159,10 @@ def test_a_request_over_the_limit_gets_an_error_and_a_huge_one_is_dropped(tmp_pa
             reply = client.request_raw([big])
             assert reply == {"ok": False, "error": f"request of {len(big)} bytes is over the "
                                                     "limit of 1024"}
+            # A client that matches replies by id gets its refusal back, not a time-out.
+            reply = client.request({"cmd": "status", "pad": "x" * 2000})
+            assert reply["ok"] is False and "over the limit of 1024" in reply["error"]
+            assert reply["cmd"] == "status"
             huge = b"\x00" * (16 * 1024 + 1)  # over MAXMSGSIZE: ZeroMQ drops the connection
             with pytest.raises(ControlError, match="no reply"):
                 client.request_raw([huge], timeout_s=0.5)
