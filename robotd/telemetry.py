@@ -59,15 +59,28 @@ class TelemetryError(RobotdError):
 
 
 class _Bucket:
-    """A token bucket: ``rate_hz`` tokens per second, at most ``capacity``."""
+    """A token bucket: ``rate_hz`` tokens per second, at most ``capacity``.
 
-    __slots__ = ("capacity", "last_s", "rate_hz", "tokens")
+    ``lag`` is how far a topic is staggered behind the others (in tokens): after the bucket
+    overflowed (a stall: the daemon stopped, every bucket filled) its next message takes
+    ``lag`` more, so it goes back to its place instead of sending in step with the others for
+    good.
+    """
 
-    def __init__(self, rate_hz: float, capacity: float, tokens: float) -> None:
+    __slots__ = ("capacity", "lag", "last_s", "overflowed", "rate_hz", "tokens")
+
+    def __init__(self, rate_hz: float, capacity: float, tokens: float, lag: float = 0.0) -> None:
         self.rate_hz = rate_hz
         self.capacity = capacity
+        self.lag = lag
         self.tokens = tokens
+        self.overflowed = False
         self.last_s: float | None = None  # the clock starts at the first question
+
+    def take(self) -> None:
+        """One message went."""
+        self.tokens -= 1.0 + (self.lag if self.overflowed else 0.0)
+        self.overflowed = False
 
     def ready(self, now_s: float) -> bool:
         """Whether a message may go now (refills, does not take)."""
@@ -77,7 +90,11 @@ class _Bucket:
             self.last_s = now_s
         elapsed_s = now_s - self.last_s
         if elapsed_s > 0:
-            self.tokens = min(self.capacity, self.tokens + elapsed_s * self.rate_hz)
+            tokens = self.tokens + elapsed_s * self.rate_hz
+            if tokens > self.capacity:
+                tokens = self.capacity
+                self.overflowed = True
+            self.tokens = tokens
             self.last_s = now_s
         return self.tokens >= 1.0 - SLACK
 
@@ -165,7 +182,7 @@ class TelemetryPublisher:
             capacity = max(1.0, min(rate_hz, float(EVENT_BURST_MAX))) if topic == "event" else 1.0
             old = self._buckets.get(topic)
             tokens = _INITIAL_TOKENS[topic] if old is None else min(old.tokens, capacity)
-            bucket = _Bucket(rate_hz, capacity, tokens)
+            bucket = _Bucket(rate_hz, capacity, tokens, lag=1.0 - _INITIAL_TOKENS[topic])
             if old is not None:
                 bucket.last_s = old.last_s
             self._buckets[topic] = bucket
@@ -248,7 +265,7 @@ class TelemetryPublisher:
                              f"{sorted(HEADER_KEYS.intersection(fields))}")
         if not bucket.ready(now_s):
             return False
-        bucket.tokens -= 1.0
+        bucket.take()
         seq = self._seq[topic] + 1
         self._seq[topic] = seq
         payload: dict[str, Any] = {"v": SCHEMA_VERSION, "seq": seq, "t": self._clock.wall(),
@@ -315,7 +332,7 @@ class TelemetryPublisher:
         bucket = self._buckets["event"]
         sent = 0
         while self._events and sent < EVENT_BURST_MAX and bucket.ready(now_s):
-            bucket.tokens -= 1.0
+            bucket.take()
             self._send_event(sock)
             sent += 1
         return sent

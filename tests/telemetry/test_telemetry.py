@@ -103,12 +103,18 @@ def test_due_says_what_publish_will_do(publisher, clock):
 
 
 def test_topics_are_staggered_so_a_tick_encodes_at_most_two_messages(publisher, clock):
-    worst = 0
-    for _ in range(100):
-        clock.advance(0.1)
-        worst = max(worst, sum(publisher.publish(t, example_fields(t))
-                               for t in ("health", "perception", "asm", "learn")))
-    assert worst <= 2
+    def worst_of(ticks: int) -> int:
+        worst = 0
+        for _ in range(ticks):
+            clock.advance(0.1)
+            worst = max(worst, sum(publisher.publish(t, example_fields(t))
+                                   for t in ("health", "perception", "asm", "learn")))
+        return worst
+
+    assert worst_of(100) <= 2
+    clock.advance(5.0)  # a stall (SIGSTOP, a slow disk): every bucket fills up
+    worst_of(1)  # the tick after it may send everything at once ...
+    assert worst_of(100) <= 2  # ... and then the stagger is back
 
 
 def test_events_are_not_rate_dropped_but_queued_in_order(publisher, clock, zctx):
