@@ -80,7 +80,7 @@ class Daemon:
         self._saved_changes = 0
         self._saves: list[tuple[str, Future[SaveResult]]] = []
         self._cpu = _CpuMeter()
-        self._started_mono = time.monotonic()
+        self._started_mono = self.clock.monotonic()  # uptime on the daemon's clock, as mono
         self._last_power: PowerStatus | None = None
         self.hal: Hal | None = None
         self.brain: AsmBrain | None = None
@@ -421,7 +421,7 @@ class Daemon:
                              else round(self.hal.power.charge_fraction(power), 3)),
             "charging": bool(power.charging) if power is not None else False,
             "episode": self.episode,
-            "uptime_s": round(time.monotonic() - self._started_mono, 1),
+            "uptime_s": round(self.clock.monotonic() - self._started_mono, 1),
         }
 
     def status(self) -> dict[str, Any]:
