@@ -105,6 +105,9 @@ def _add_hal_command(hal: argparse.ArgumentParser) -> None:
     _add_config_args(check)
     _add_hal_args(check)
     check.add_argument("--json", action="store_true")
+    check.add_argument("--log-level", choices=("debug", "info", "warning", "error"),
+                       default="warning", help="what the backends log on stderr (default "
+                       "warning: a board's refusals, reconnects)")
     check.set_defaults(handler=_handler("robotd.hal.check:cmd_check"))
 
 

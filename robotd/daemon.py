@@ -82,6 +82,7 @@ class Daemon:
         self._cpu = _CpuMeter()
         self._started_mono = self.clock.monotonic()  # uptime on the daemon's clock, as mono
         self._last_power: PowerStatus | None = None
+        self._link_stats: dict[str, int] | None = None  # the HAL link's, at the last health
         self.hal: Hal | None = None
         self.brain: AsmBrain | None = None
         self.pipeline: Pipeline | None = None
@@ -356,6 +357,16 @@ class Daemon:
         data = {k: v for k, v in detail.items() if k != "message"}
         self._event(kind, message, level="warning", **data)
 
+    def _check_link(self, stats: dict[str, int]) -> None:
+        """The link's counters for ``health``; a board that restarted is an event."""
+        before = self._link_stats
+        self._link_stats = stats
+        restarts = stats.get("board_resets", 0) - (before or {}).get("board_resets", 0)
+        if before is not None and restarts > 0:
+            self._event("board_restarted", f"the motor board restarted ({restarts}x since the "
+                        "last health message): its uptime went back", level="warning",
+                        board_resets=stats.get("board_resets", 0))
+
     def _event(self, kind: str, message: str, *, level: str = "info", **data: Any) -> None:
         if self.telemetry is not None:
             self.telemetry.event(kind, message, level=level, **data)
@@ -374,6 +385,8 @@ class Daemon:
                 tel.event("recovered", f"{name} is healthy again", device=name)
                 log.info("recovered: %s", name)
             self._faults = faults
+        if self.hal.link_stats is not None and tel.due("health", now_s):
+            self._check_link(self.hal.link_stats())
         if tel.due("health", now_s):
             tel.publish("health", self.health(), now_s)
         if tel.due("perception", now_s):
@@ -422,6 +435,7 @@ class Daemon:
             "charging": bool(power.charging) if power is not None else False,
             "episode": self.episode,
             "uptime_s": round(self.clock.monotonic() - self._started_mono, 1),
+            **({"link": self._link_stats} if self._link_stats is not None else {}),
         }
 
     def status(self) -> dict[str, Any]:

@@ -60,6 +60,9 @@ class HealthFields(TypedDict):
     uptime_s: NotRequired[float]
     battery_frac: NotRequired[float | None]  # 0 empty .. 1 full
     charging: NotRequired[bool]
+    # the robot backend's link counters, since the daemon started (serial://: frames_rx,
+    # frames_tx, bad_frames, crc_errors, retries, nacks, connects, failures, board_resets)
+    link: NotRequired[dict[str, int]]
 
 
 class Detection(TypedDict):

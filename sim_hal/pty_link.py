@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import os
 import select
 import shutil
@@ -277,6 +278,7 @@ def create_linked_robot(plant: Plant, camera: Camera, settings: HalSettings, *,
         power=_BoardPower(board, link, empty_v=settings.battery_empty_v,
                           full_v=settings.battery_full_v),
         arena=arena,
+        link_stats=lambda: dataclasses.asdict(link.stats),
     )
     return hal, board
 

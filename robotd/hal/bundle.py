@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import enum
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -53,6 +54,9 @@ class Hal:
     drive: Drive
     power: Power
     arena: Arena | None = None
+    #: the backend's link counters (``serial://``: frames, CRC errors, retries, board
+    #: restarts ...), for the ``health`` topic; None where there is no link to count
+    link_stats: Callable[[], dict[str, int]] | None = None
 
     def devices(self) -> tuple[Device, ...]:
         """The devices in the order they are opened (closed in reverse)."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -276,7 +277,12 @@ def cmd_check(args: argparse.Namespace) -> int:
     # The daemon module (and what it pulls in) only when the command runs.
     from robotd.config import load_config
     from robotd.hal.registry import hal_settings
+    from robotd.logs import setup_logging
 
+    if not logging.getLogger().handlers:  # unless whoever runs us has set logging up
+        setup_logging(getattr(args, "log_level", "warning"))
+    # A URL's trace=1 is asked for explicitly: its frames show whatever the level.
+    logging.getLogger("robotd.hal.serial.trace").setLevel(logging.INFO)
     config = load_config(args.config)
     hal_url = args.hal or config.hal.url
     camera_url = args.camera or config.hal.camera_url or None

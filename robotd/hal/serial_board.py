@@ -209,4 +209,5 @@ def create_robot(url: HalUrl, settings: HalSettings, *,
                           max_speed_mm_s=settings.max_speed_mm_s),
         power=SerialPower(link, empty_v=settings.battery_empty_v,
                           full_v=settings.battery_full_v),
+        link_stats=lambda: dataclasses.asdict(link.stats),
     )

@@ -55,3 +55,47 @@ def test_a_fault_and_its_recovery_are_events_and_show_in_health(tmp_path: Path) 
     # device -> what is wrong, each device its own key (a link fault is every board device's)
     assert {"drive": fault["drive"], "power": fault["power"]} in healths
     assert healths[-1] == {}
+
+
+def test_the_link_counters_are_in_health_and_a_board_restart_is_an_event(tmp_path: Path) -> None:
+    config = with_overrides(Config(), persist={"state_dir": str(tmp_path / "state")},
+                            telemetry={"endpoint": "tcp://127.0.0.1:*",
+                                       "rates_hz": {**Config().telemetry.rates_hz,
+                                                    "health": 10.0}},
+                            control={"endpoint": "tcp://127.0.0.1:*"})
+    daemon = Daemon(config, clock=SimClock(), max_ticks=None)
+    ctx = zmq.Context()
+    sub = ctx.socket(zmq.SUB)
+    sub.setsockopt(zmq.LINGER, 0)
+    sub.setsockopt(zmq.SUBSCRIBE, b"")
+    stats = {"frames_rx": 10, "crc_errors": 0, "board_resets": 0}
+    messages = []
+    try:
+        daemon.setup()
+        assert daemon.telemetry is not None and daemon.hal is not None
+        assert daemon.hal.link_stats is None  # the simulator has no link
+        assert "link" not in daemon.health()
+        sub.connect(daemon.telemetry.endpoint)
+        time.sleep(0.3)
+        daemon.hal.link_stats = lambda: dict(stats)
+        for i in range(10):
+            stats["frames_rx"] += 5
+            if i == 5:
+                stats["board_resets"] += 1  # the board's uptime went back
+                stats["crc_errors"] += 2
+            daemon.tick()
+            daemon.clock.sleep_until(daemon.clock.monotonic() + 0.1)  # type: ignore[attr-defined]
+        time.sleep(0.2)
+        while sub.poll(100):
+            topic, payload = sub.recv_multipart()
+            messages.append((topic.decode(), msgpack.unpackb(payload, raw=False)))
+    finally:
+        daemon.close()
+        sub.close()
+        ctx.term()
+    links = [p["link"] for t, p in messages if t == "health" and "link" in p]
+    assert links and links[-1]["board_resets"] == 1 and links[-1]["crc_errors"] == 2
+    assert links[-1]["frames_rx"] > links[0]["frames_rx"]
+    restarts = [p for t, p in messages if t == "event" and p["kind"] == "board_restarted"]
+    assert len(restarts) == 1 and restarts[0]["level"] == "warning"
+    assert restarts[0]["data"]["board_resets"] == 1
