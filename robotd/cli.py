@@ -138,6 +138,9 @@ def _add_tables_command(tables: argparse.ArgumentParser) -> None:
     imp = tables_sub.add_parser("import", help="load another robot's tables")
     imp.add_argument("file", metavar="FILE")
     imp.add_argument("--state-dir", metavar="D", required=True)
+    imp.add_argument("--robot-id", metavar="ID",
+                     help="whose tables D holds (default: the config's [robot] id, else "
+                          "the robot of D's tables)")
     imp.add_argument("--mode", choices=("replace", "merge"), required=True,
                      help="replace D's tables by FILE's, or add FILE's experience to them")
     _add_config_args(imp)

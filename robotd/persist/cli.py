@@ -115,8 +115,11 @@ def cmd_import(args: argparse.Namespace) -> int:
     store_log = logging.getLogger("robotd.persist")
     quiet, store_log.disabled = store_log.disabled, True
     try:
+        # Whose D is: --robot-id, else the config's [robot] id, else the robot of D's tables
+        # (not this host's name: an operator imports on a laptop as often as on the robot).
+        robot_id = getattr(args, "robot_id", None) or config.robot.id or None
         result = import_tables(args.file, args.state_dir, cast(ImportMode, args.mode),
-                               config.robot.robot_id)
+                               robot_id)
     finally:
         store_log.disabled = quiet
     for kind, detail in result.events:

@@ -127,12 +127,13 @@ class ImportResult:
 
 
 def import_tables(path: str | os.PathLike[str], state_dir: str | os.PathLike[str],
-                  mode: ImportMode, robot_id: str) -> ImportResult:
+                  mode: ImportMode, robot_id: str | None) -> ImportResult:
     """Take the tables in ``path`` into ``state_dir`` (see the module doc).
 
-    ``robot_id`` is the robot the state directory belongs to; the file's own robot is kept
-    in the history.  Refused while a daemon holds the state directory: its next save would
-    silently overwrite what was imported.
+    ``robot_id`` is the robot the state directory belongs to (None: the robot of the tables
+    already there, else ``""``, which the daemon's first save fills in with its own); the
+    file's own robot is kept in the history.  Refused while a daemon holds the state
+    directory: its next save would silently overwrite what was imported.
     """
     incoming = read_file(path)
     with TableStore(state_dir) as store:
@@ -140,6 +141,8 @@ def import_tables(path: str | os.PathLike[str], state_dir: str | os.PathLike[str
         store.check_writable()
         found = store.load()
         current = found.file
+        if robot_id is None:
+            robot_id = current.tables.robot_id if current is not None else ""
         if current is not None:
             check_signature(current.tables.signature, incoming.tables.signature,
                             os.fspath(path))

@@ -316,3 +316,26 @@ def test_a_file_replaced_away_since_may_be_merged_again(
     code, _, err = _run(capsys, "tables", "import", str(y), "--state-dir", str(d),
                         "--mode", "merge", "--config", _config(tmp_path))
     assert code == 2 and "already the base of" in err
+
+
+def test_import_keeps_the_robot_the_state_dir_belongs_to(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Without --robot-id or a configured [robot] id, D stays its robot's (not this host's).
+    robot = tmp_path / "r1"
+    TableStore(robot).save(make_tables(1, robot_id="r1"))
+    other = tmp_path / "other.rbt"
+    write_tables_file(other, make_tables(5, robot_id="r2"))
+    code, _, err = _run(capsys, "tables", "import", str(other), "--state-dir", str(robot),
+                        "--mode", "replace", "--config", str(tmp_path / "none.toml"))
+    assert code == 2 and "cannot read the config" in err  # (a missing --config is an error)
+    empty = tmp_path / "empty.toml"
+    empty.write_text("")
+    code, _, _ = _run(capsys, "tables", "import", str(other), "--state-dir", str(robot),
+                      "--mode", "replace", "--config", str(empty))
+    assert code == 0
+    assert loaded(TableStore(robot).load()).tables.robot_id == "r1"
+    code, _, _ = _run(capsys, "tables", "import", str(tmp_path / "r1" / "tables.rbt.prev"),
+                      "--state-dir", str(robot), "--mode", "replace", "--config", str(empty),
+                      "--robot-id", "r9")
+    assert code == 0
+    assert loaded(TableStore(robot).load()).tables.robot_id == "r9"
