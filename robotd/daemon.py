@@ -118,6 +118,9 @@ class Daemon:
         self.hal.open()
         self.brain = AsmBrain(cfg, mode=cfg.run.mode)
         self.brain.set_episodic(self.hal.arena is not None)
+        if cfg.asm.plan == "innate" and not cfg.asm.learn_plan:
+            log.warning("[asm] plan = \"innate\" has no DBMs and learn_plan = false learns "
+                        "none: the robot will not act (set learn_plan = true, or another plan)")
         self.pipeline = Pipeline(cfg, self.hal, self.brain, self.stats)
         self._load_tables()
         self.autosaver = Autosaver.from_config(self.store, cfg.persist, clock=self.clock,

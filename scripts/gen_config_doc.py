@@ -22,7 +22,11 @@ HEADER = """# Configuration
 
 robotd reads one TOML file: `--config F`, else `/etc/robotd/robotd.toml` if it exists, else
 the built-in defaults below.  Every key is optional; a table given in part changes only the
-keys it names (`[vision.objects.box]` with `hue_min = 165` keeps the box's other values).
+keys it names (`[vision.objects.box]` with `hue_min = 165` keeps the box's other values);
+a table of named entries (`[vision.objects]`, `[actions.primitives]`, `[asm.pattern_actions]`)
+gets new entries added and named ones changed, never removed: the hand-coded patterns, the
+bump reflex and the charging patterns drive by the built-in primitives' names, so restrict
+what a learned pattern may use with `[asm.pattern_actions]` instead.
 Unknown keys, wrong types and values out of range are refused with one line naming the file,
 the key and the value (exit code 2).  The example for a robot is `deploy/robotd.toml`.
 
