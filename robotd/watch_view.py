@@ -169,7 +169,7 @@ class _RobotState:
 class FleetView:
     """The live table of ``robotd watch`` on a terminal: one row per robot."""
 
-    COLUMNS = ("ROBOT", "AGE", "TICK", "TASK", "PATTERN", "ACTION", "BATTERY", "MODE",
+    COLUMNS = ("ROBOT", "AGE", "RATE", "TASK", "PATTERN", "ACTION", "BATTERY", "MODE",
                "LOST", "FAULTS", "LAST EVENT")
 
     def __init__(self) -> None:
