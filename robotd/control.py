@@ -264,15 +264,15 @@ class ControlServer:
             envelope, body = [identity, b""], rest[1:]
         else:
             envelope, body = [identity], rest
+        # A refusal echoes the request's id where it can be read cheaply (4x the size limit).
+        echo_limit = 4 * self.config.max_request_bytes
         if len(body) != 1:
             reply = _error(f"a request is one msgpack frame, got {len(body)}",
-                           **_echo(body[0].bytes if body else b""))
+                           **_echo(body[0].bytes if body else b"", echo_limit))
         elif len(body[0]) > self.config.max_request_bytes:
-            # Its id is read back for the reply while that stays cheap (4x the limit).
-            size = len(body[0])
-            echo = _echo(body[0].bytes) if size <= 4 * self.config.max_request_bytes else {}
-            reply = _error(f"request of {size} bytes is over the limit of "
-                           f"{self.config.max_request_bytes}", **echo)
+            reply = _error(f"request of {len(body[0])} bytes is over the limit of "
+                           f"{self.config.max_request_bytes}",
+                           **_echo(body[0].bytes, echo_limit))
         else:
             reply = self._dispatch(body[0].bytes, _user_id(body[0]))
         if not reply.get("ok"):
@@ -362,11 +362,14 @@ def _valid_id(value: object) -> bool:
         isinstance(value, int) or (isinstance(value, str) and len(value) <= _MAX_ID_CHARS))
 
 
-def _echo(raw: bytes) -> dict[str, Any]:
+def _echo(raw: bytes, limit: int) -> dict[str, Any]:
     """The ``id`` and ``cmd`` of a request refused before it was read, where they can be read.
 
-    A client that matches replies to requests by ``id`` must get even those refusals back.
+    A client that matches replies to requests by ``id`` must get even those refusals back;
+    a request over ``limit`` bytes is not decoded (that would cost the tick too much).
     """
+    if len(raw) > limit:
+        return {}
     try:
         request = msgpack.unpackb(raw, raw=False, strict_map_key=False)
     except Exception:  # not msgpack at all: nothing to echo

@@ -25,6 +25,7 @@ interpreter: without it the daemon never says READY=1.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import math
 import os
@@ -79,27 +80,36 @@ class _EmulatedBoard:
 
     def __init__(self) -> None:
         self.process: subprocess.Popen[str] | None = None
+        # A file, not a pipe (a full pipe would stall the board); closed by __exit__.
+        self._log = tempfile.TemporaryFile("w+")  # noqa: SIM115
 
     def __enter__(self) -> str:
         self.process = subprocess.Popen([sys.executable, "-m", "sim_hal.pty_link"],
                                         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                        stderr=subprocess.PIPE, text=True, env=clean_env())
+                                        stderr=self._log, text=True, env=clean_env())
         assert self.process.stdout is not None
         pty = self.process.stdout.readline().strip()
-        if not pty:
+        if not pty:  # it exited (or closed its output): what did it say?
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.process.wait(timeout=10)
+            self._log.seek(0)
+            said = self._log.read().strip()[-300:] or "no output"
             self.__exit__()
             raise BenchError("the emulated motor board (python -m sim_hal.pty_link) did not "
-                             "start: it needs a checkout with sim_hal")
+                             f"start: {said}")
         return pty
 
     def __exit__(self, *exc: object) -> None:
         if self.process is not None and self.process.poll() is None:
             self.process.terminate()  # it stops on SIGTERM
             try:
-                self.process.communicate(timeout=10)
+                self.process.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 self.process.kill()
-                self.process.communicate()
+                self.process.wait()
+        if self.process is not None and self.process.stdout is not None:
+            self.process.stdout.close()
+        self._log.close()
 
 
 def _write_clip(path: Path, frames: int = 15) -> Path:
