@@ -93,7 +93,7 @@ def _add_record_command(record: argparse.ArgumentParser) -> None:
 def _add_replay_command(replay: argparse.ArgumentParser) -> None:
     replay.add_argument("file", metavar="FILE")
     replay.add_argument("--publish", metavar="ENDPOINT", help="re-publish on this endpoint")
-    replay.add_argument("--speed", type=float, default=1.0, help="time scale when publishing")
+    replay.add_argument("--speed", type=float, help="time scale when publishing (default 1)")
     replay.add_argument("--json", action="store_true", help="one JSON object per message")
     replay.set_defaults(handler=_handler("robotd.watch:cmd_replay"))
 

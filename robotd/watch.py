@@ -231,12 +231,16 @@ def _record(sock: zmq.Socket[bytes], writer: RecordingWriter, *, count: int | No
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """``robotd replay FILE [--json] [--publish ENDPOINT --speed X]``."""
-    if not args.speed > 0:
-        raise UsageError(f"--speed must be positive, got {args.speed:g}")
+    if args.speed is not None and not args.publish:
+        raise UsageError("--speed is the time scale of --publish: give --publish ENDPOINT too "
+                         "(printing is never paced)")
+    speed = 1.0 if args.speed is None else args.speed
+    if not speed > 0:
+        raise UsageError(f"--speed must be positive, got {speed:g}")
     with RecordingReader(args.file) as reader:
         try:
             if args.publish:
-                _republish(reader, args.publish, speed=args.speed)
+                _republish(reader, args.publish, speed=speed)
             else:
                 _print_recording(reader, as_json=args.json)
         except KeyboardInterrupt:

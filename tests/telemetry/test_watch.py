@@ -157,6 +157,7 @@ def test_watch_gives_up_after_its_timeout(tmp_path):
     (["record", "x.rtlm", "udp://a:1"], "bad endpoint"),
     (["replay", "missing.rtlm"], "cannot open missing.rtlm"),
     (["replay", "/dev/null"], "not a robotd telemetry recording"),
+    (["replay", "/dev/null", "--speed", "2"], "--speed is the time scale of --publish"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, error):
     proc = robotd(*args, cwd=tmp_path)
