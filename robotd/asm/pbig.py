@@ -136,7 +136,7 @@ class SteeringRules:
         gamma, phi, band = cast(tuple[int, int, int], state)
         if UNKNOWN_INDEX in (gamma, phi):
             return "turnL"
-        gain = 2.0 if band == 2 else 3.0
+        gain = 2.0 if band >= 2 else 3.0  # 0 touching, 1 near, 2 and beyond: far
         offset = max(-90.0, min(90.0, gain * self._move_phi_middle[phi]))
         return self.steer(self._move_middle[gamma] - offset)
 
