@@ -175,6 +175,9 @@ class ColourConfig:
     size_m: float = 0.2
     base_height_m: float = 0.0  # height of the object's lowest visible edge above the floor
     top_height_m: float = 0.0  # height of its top edge (0: unknown), used when the base is cut
+    # Front to back (0: a flat panel).  A camera above the top edge sees the top face, whose
+    # highest row is its far edge: the near side is this much nearer (docs/vision.md).
+    depth_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("hue_min", "hue_max"):
@@ -192,6 +195,7 @@ class ColourConfig:
                "must be in [0, 5]")
         _check(self.top_height_m == 0 or self.base_height_m < self.top_height_m <= 5,
                "top_height_m", self.top_height_m, "must be 0 (unknown) or in (base_height_m, 5]")
+        _check(0 <= self.depth_m <= 10, "depth_m", self.depth_m, "must be in [0, 10]")
 
 
 def _default_objects() -> dict[str, ColourConfig]:
@@ -199,7 +203,7 @@ def _default_objects() -> dict[str, ColourConfig]:
     # floor patch and the panel above it; the charger's green panel 0.04..0.28 m up the wall.
     return {
         "box": ColourConfig(hue_min=170, hue_max=15, sat_min=120, val_min=60, size_m=0.2,
-                            top_height_m=0.2),
+                            top_height_m=0.2, depth_m=0.2),
         "goal": ColourConfig(hue_min=100, hue_max=130, sat_min=120, val_min=50, size_m=0.35,
                              top_height_m=0.28),
         "charger": ColourConfig(hue_min=45, hue_max=85, sat_min=120, val_min=50, size_m=0.25,

@@ -70,6 +70,9 @@ def session_params(url: HalUrl, settings: HalSettings) -> tuple[SessionParams, f
             battery=BatteryParams(empty_v=settings.battery_empty_v,
                                   full_v=settings.battery_full_v, rate=drain),
             pantilt_limits=settings.pantilt_limits,
+            # The simulated head is the configured one: vision computes distances from it.
+            camera_height_m=settings.camera_height_mm / 1000.0,
+            default_tilt_deg=settings.camera_tilt_deg,
             lighting=lighting, start=start, initial_charge=battery)
     except ValueError as exc:
         raise HalError(f"HAL URL {url.text!r}: {exc}") from None

@@ -63,6 +63,12 @@ class _ColourRange:
     size_m: float
     base_height_m: float
     top_height_m: float
+    depth_m: float
+
+
+#: rows under a blob's base looked at for another object hiding it (a gap of a row or two
+#: between the goal's panel and the box in front of it is a rendering or focus artefact)
+_UNDER_ROWS = 3
 
 
 def _colour_range(label: str, colour: ColourConfig) -> _ColourRange:
@@ -77,7 +83,7 @@ def _colour_range(label: str, colour: ColourConfig) -> _ColourRange:
         bounds = ((bound(colour.hue_min, lo_s, lo_v), bound(179, hi_s, hi_v)),
                   (bound(0, lo_s, lo_v), bound(colour.hue_max, hi_s, hi_v)))
     return _ColourRange(label, bounds, colour.min_area_px, colour.size_m, colour.base_height_m,
-                        colour.top_height_m)
+                        colour.top_height_m, colour.depth_m)
 
 
 @dataclass(frozen=True, slots=True)
@@ -185,8 +191,11 @@ class ObjectExtractor:
         that edge is not the panel's base.)
         """
         x, _, w, _ = blob.bbox_px
-        rows = slice(blob.base_px, blob.base_px + 2)
-        return any(k != own and cv2.countNonZero(mask[rows, x:x + w]) > 0
+        rows = slice(blob.base_px, blob.base_px + _UNDER_ROWS)
+        # An object, not speckle: a few stray pixels of another colour (sensor noise) under
+        # the base would switch the distance model and swing the distance by 2-4x.
+        enough = max(3, (_UNDER_ROWS * w) // 8)
+        return any(k != own and cv2.countNonZero(mask[rows, x:x + w]) >= enough
                    for k, mask in enumerate(masks))
 
     def mask(self, label: str) -> npt.NDArray[np.uint8]:
@@ -334,6 +343,9 @@ class ObjectExtractor:
         if colour.top_height_m > 0 and top > 0:
             distance = head.plane_range_m(u, top - 0.5, colour.top_height_m, tilt_deg)
             if distance is not None:
+                if head.height_m > colour.top_height_m:
+                    # Looking down on the top face: its highest row is the far edge.
+                    distance = max(distance - colour.depth_m, 0.0)
                 return distance
         return self.camera.focal_px * colour.size_m / math.sqrt(blob.area_px)
 

@@ -12,6 +12,8 @@ import pytest
 from robotd.clock import RealClock, SimClock
 from robotd.errors import HalError
 from robotd.hal import DeviceClosedError, Hal, HalSettings, Outcome, create_camera, create_hal
+from robotd.hal.url import HalUrl
+from sim_hal.backend import session_params
 from sim_hal.world import SceneState
 
 
@@ -235,3 +237,17 @@ def test_closing_the_robot_stops_the_wheels() -> None:
     hal.close()
     session = hal.drive._session  # type: ignore[attr-defined]
     assert session.world.wheel_targets_mm_s() == (0.0, 0.0)
+
+
+def test_the_simulated_head_is_the_configured_one() -> None:
+    # Vision computes distances from [camera] height_mm and tilt_deg: the world must agree.
+    settings = HalSettings(clock=SimClock(), camera_height_mm=400.0, camera_tilt_deg=-30.0)
+    params, _ = session_params(HalUrl.parse("sim://pbig"), settings)
+    assert params.world.camera_height_m == pytest.approx(0.4)
+    assert params.world.default_tilt_deg == pytest.approx(-30.0)
+    hal = create_hal("sim://pbig", settings)
+    hal.open()
+    try:
+        assert hal.pantilt.angles()[1] == pytest.approx(-30.0)  # the head rests there
+    finally:
+        hal.close()

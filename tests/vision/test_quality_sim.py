@@ -9,9 +9,13 @@ playground looking roughly at the object with the head panned up to 20 deg eithe
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 
-from .simscenes import CHARGER_PANEL_CENTRE, GOAL_PANEL_CENTRE, SceneMaker, score
+from sim_hal.render import Renderer
+from sim_hal.world import World, WorldParams
+
+from .simscenes import CHARGER_PANEL_CENTRE, GOAL_PANEL_CENTRE, SceneMaker, extractor, score
 
 
 @pytest.fixture(scope="module")
@@ -72,3 +76,36 @@ def test_stronger_lighting_variation_still_finds_the_box() -> None:
     s = score(SceneMaker(15, lighting=2.0).facing((0, 0), 120), ("box",))["box"]
     assert s.recall >= 0.99, s.summary()
     assert np.percentile(np.abs(s.errors_deg), 99) <= 2.5, s.summary()
+
+
+def _render_box_ahead(near_face_m: float, *, noise_sigma: float = 0.0) -> npt.NDArray[np.uint8]:
+    """The box straight ahead, its near face ``near_face_m`` from the pan axis (lights even)."""
+    world = World(WorldParams(lighting=0.0), seed=1)
+    world.reset(seed=1, options={"robot_pose": (1.0, 0.3, 90.0),
+                                 "box_pose": (1.0, 0.3 + near_face_m + 0.1, 0.0)})
+    world.step(0.5)
+    image = Renderer().render(world.scene()).astype(np.float64)
+    if noise_sigma:
+        image += np.random.default_rng(3).normal(0.0, noise_sigma, image.shape)
+    return np.clip(image, 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("near_face_m", [0.13, 0.16, 0.2, 0.25, 0.3])
+def test_a_box_touching_the_robot_is_as_near_as_it_is(near_face_m: float) -> None:
+    # Its base is below the picture: the top edge's plane gives the distance, and from a
+    # camera above the box that edge is the top face's far one (0.2 m further).
+    [box] = [d for d in extractor().detect(_render_box_ahead(near_face_m)) if d.label == "box"]
+    assert box.distance_m == pytest.approx(near_face_m, abs=0.03)
+
+
+def test_sensor_noise_does_not_switch_the_distance_model() -> None:
+    # Stray pixels of another object's colour under the box's base are no occlusion (a box
+    # standing in front of the goal's panel is: tests of the goal's distance).
+    objects = extractor()
+    image = _render_box_ahead(0.5)
+    [clean] = [d for d in objects.detect(image) if d.label == "box"]
+    x, y, w, h = clean.bbox_px
+    for dx in (0.3, 0.6):  # two goal-blue pixels of sensor noise just under its base
+        image[y + h, x + int(dx * w)] = (200, 60, 20)
+    [noisy] = [d for d in objects.detect(image) if d.label == "box"]
+    assert noisy.distance_m == pytest.approx(clean.distance_m, rel=0.02)
