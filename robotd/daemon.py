@@ -261,11 +261,12 @@ class Daemon:
     def _control_export(self) -> dict[str, Any]:
         if self.store is None or self.autosaver is None:
             return {"ok": False, "error": "the daemon is still starting"}
-        if not self.store.main_path.exists():
-            # Nothing saved yet: this once, the operator's request waits for a first save.
-            self._start_save("export")
-            self.autosaver.flush(timeout_s=5.0)
-            self._report_saves()
+        if not self.store.main_path.exists() and not self.store.prev_path.exists():
+            # Nothing saved yet: start a save and say so; the tick never waits on the disk.
+            if not any(reason == "export" for reason, _ in self._saves):
+                self._start_save("export")
+            return {"ok": False, "error": "no tables saved yet: a save has started, ask again "
+                                          "in a moment (event tables_saved)"}
         data = self.store.read_bytes()  # the current generation: whole, whatever saves run
         return {"ok": True, "file": data, "bytes": len(data)}
 

@@ -28,6 +28,7 @@ import contextlib
 import gc
 import math
 import os
+import stat
 import struct
 import zlib
 from collections.abc import Iterable, Iterator, Mapping
@@ -360,9 +361,29 @@ def _decode(data: bytes, source: str, migrations: Migrations) -> TableFile:
 
 
 def read_bytes(path: str | os.PathLike[str]) -> bytes:
-    """The bytes of a file, refusing anything larger than a tables file may be."""
+    """The bytes of a file, refusing anything larger than a tables file may be.
+
+    Only a regular file is read: a FIFO would block the reader for ever (opened without
+    blocking, then refused), a device would be read up to the limit.  Both, and a directory,
+    are :class:`CorruptTableError`: whatever sits under a tables file's name and is not one.
+    """
     try:
-        with open(path, "rb") as stream:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise TableError(f"{os.fspath(path)}: cannot read: {exc.strerror or exc}") from None
+    try:
+        mode = os.fstat(fd).st_mode
+    except OSError as exc:
+        os.close(fd)
+        raise TableError(f"{os.fspath(path)}: cannot read: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode)
+                else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+                else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        raise CorruptTableError(f"{os.fspath(path)}: is {kind}, not a tables file")
+    try:
+        with os.fdopen(fd, "rb") as stream:
             size = os.fstat(stream.fileno()).st_size
             if size > MAX_FILE_BYTES:
                 raise CorruptTableError(f"{os.fspath(path)}: {size} bytes, larger than any "
@@ -372,8 +393,6 @@ def read_bytes(path: str | os.PathLike[str]) -> bytes:
             data = stream.read(size + 1)
             if len(data) > size:  # it grew since fstat: read the rest, in bounded chunks
                 data = _read_rest(stream, data, path)
-    except IsADirectoryError:
-        raise TableError(f"{os.fspath(path)}: is a directory, not a tables file") from None
     except OSError as exc:
         raise TableError(f"{os.fspath(path)}: cannot read: {exc.strerror or exc}") from None
     return data

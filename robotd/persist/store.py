@@ -207,8 +207,10 @@ class TableStore:
         for path in (self.main_path, self.prev_path):
             if not path.exists():
                 continue
-            data = read_bytes(path)
+            data = b""
             try:
+                # Too large, a directory, a FIFO, a device: not a tables file, damaged as one.
+                data = read_bytes(path)
                 loaded = decode(data, str(path), self._migrations)
             except CorruptTableError as exc:
                 self._generation = max(self._generation, peek_generation(data) or 0)
@@ -249,8 +251,8 @@ class TableStore:
         for path in (self.main_path, self.prev_path):
             if not path.exists():
                 continue
-            data = read_bytes(path)
             try:
+                data = read_bytes(path)
                 return decode(data, str(path), self._migrations), data, path == self.prev_path
             except CorruptTableError as exc:
                 problems.append(str(exc))
@@ -265,8 +267,7 @@ class TableStore:
     def _remove_stale_temps(self) -> None:
         # Left by a save that was killed before its rename: never a published generation.
         for name in (TABLES_NAME + ".tmp", TABLES_NAME + ".prev.tmp"):
-            with contextlib.suppress(FileNotFoundError):
-                (self.state_dir / name).unlink()
+            self._clear_temp(self.state_dir / name)
 
     # --- saving ----------------------------------------------------------------------------
 
@@ -294,21 +295,53 @@ class TableStore:
             # Order matters: the new data is durable before any name changes, and the
             # current file is linked as the backup before it is replaced, so tables.rbt
             # names one whole generation at every instant.
+            self._clear_temp(tmp)
             write_durably(tmp, data)
             if current_ok:
-                prev_tmp.unlink(missing_ok=True)
+                self._clear_temp(prev_tmp)
                 self._link_or_copy(self.main_path, prev_tmp)
+                self._check_prev(events, notify)
                 os.replace(prev_tmp, self.prev_path)
             os.replace(tmp, self.main_path)
             fsync_dir(self.state_dir)
         except OSError as exc:
             tmp.unlink(missing_ok=True)
-            raise TableError(f"{self.main_path}: cannot save the tables: "
+            with contextlib.suppress(OSError):
+                prev_tmp.unlink(missing_ok=True)
+            failed = exc.filename if isinstance(exc.filename, str) else self.main_path
+            raise TableError(f"{failed}: cannot save the tables: "
                              f"{exc.strerror or exc}") from None
         self._generation, self._created_s = generation, created_s
         return SaveResult(path=str(self.main_path), generation=generation,
                           file_bytes=len(data), duration_s=time.perf_counter() - start_s,
                           events=events)
+
+    def _check_prev(self, events: list[tuple[str, dict[str, Any]]], notify: bool) -> None:
+        """Move aside what sits under the backup's name and is no file (a directory, a FIFO).
+
+        ``os.replace`` cannot put the backup over it, and every save would fail for it; a
+        damaged backup that is a file is simply replaced (the current file is intact).
+        """
+        prev = self.prev_path
+        if prev.is_symlink() or not (prev.exists() and not prev.is_file()):
+            return
+        moved = move_aside(prev, "corrupt", self._wall())
+        log.warning("%s is not a tables file; moved it aside to %s before saving", prev,
+                    moved.name)
+        detail = {"message": f"{prev} is not a tables file; moved aside to {moved.name} "
+                             "before saving", "file": str(prev), "moved_to": str(moved)}
+        if notify:
+            self._emit(events, "tables_corrupt", detail)
+        else:
+            events.append(("tables_corrupt", detail))
+
+    @staticmethod
+    def _clear_temp(path: Path) -> None:
+        """Remove a temporary name; whatever is not a file there is moved aside instead."""
+        try:
+            path.unlink(missing_ok=True)
+        except (IsADirectoryError, PermissionError):  # a directory (EISDIR, or EPERM)
+            move_aside(path, "stray")
 
     def _check_current(self, events: list[tuple[str, dict[str, Any]]], notify: bool) -> bool:
         """Whether the current file is intact (and so becomes the backup on save).
@@ -318,8 +351,9 @@ class TableStore:
         """
         if not self.main_path.exists():
             return False
-        data = read_bytes(self.main_path)
+        data = b""
         try:
+            data = read_bytes(self.main_path)
             header = read_header(data, str(self.main_path), self._migrations)
         except (CorruptTableError, IncompatibleTableError) as exc:
             self._generation = max(self._generation, peek_generation(data) or 0)

@@ -138,10 +138,18 @@ def test_sighup_reloads_a_valid_config_and_keeps_the_old_one_otherwise(tmp_path:
 
 def test_save_and_export_over_the_control_socket(tmp_path: Path) -> None:
     with running_daemon(tmp_path) as daemon:
-        exported = request(daemon.control, {"cmd": "export"}, timeout_s=10.0)
+        # Before the first save, export starts one and says so at once (the tick never
+        # waits on the disk); asked again a moment later, it has the file.
+        first = request(daemon.control, {"cmd": "export"}, timeout_s=10.0)
+        deadline = time.monotonic() + 10.0
+        exported = first
+        while not exported["ok"] and time.monotonic() < deadline:
+            time.sleep(0.2)
+            exported = request(daemon.control, {"cmd": "export"}, timeout_s=10.0)
         saved = request(daemon.control, {"cmd": "save"})
         time.sleep(0.5)
         assert daemon.stop()[0] == 0
+    assert first["ok"] or "a save has started" in first["error"]
     assert saved["ok"]
     assert exported["ok"] and exported["file"][:4] == (daemon.state_dir / "tables.rbt"
                                                        ).read_bytes()[:4]

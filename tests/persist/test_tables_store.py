@@ -298,3 +298,68 @@ def test_a_failing_event_callback_does_not_break_loading(tmp_path: Path) -> None
 
     (tmp_path / "tables.rbt").write_bytes(b"junk")
     assert TableStore(tmp_path, on_event=broken).load().file is None
+
+
+def _not_a_tables_file(path: Path, kind: str) -> None:
+    path.unlink(missing_ok=True)
+    if kind == "directory":
+        path.mkdir()
+    elif kind == "fifo":
+        os.mkfifo(path)
+    else:  # larger than any tables file may be (sparse: no disk used)
+        with open(path, "wb") as stream:
+            stream.truncate(300 * 1024 * 1024)
+
+
+@pytest.mark.parametrize("kind", ["directory", "fifo", "oversized"])
+def test_what_is_no_tables_file_is_moved_aside_at_load_and_at_save(tmp_path: Path,
+                                                                    kind: str) -> None:
+    # A FIFO would block the reader for ever; a directory or a huge file refused the start
+    # (with an intact backup beside it) and failed every save after.
+    store = TableStore(tmp_path)
+    store.save(make_tables(1))
+    store.save(make_tables(2))
+    _not_a_tables_file(tmp_path / "tables.rbt", kind)
+    events = Events()
+    result = TableStore(tmp_path, on_event=events, wall_clock=lambda: 0.0).load()
+    assert loaded(result).header.generation == 1 and result.used_backup
+    assert events.kinds == ["tables_corrupt", "tables_backup_used"]
+    assert (tmp_path / "tables.rbt.corrupt-19700101T000000Z").exists()  # kept, not deleted
+    # The same appearing while a daemon runs: the next save moves it aside and goes through.
+    running = TableStore(tmp_path, wall_clock=lambda: 1.0)
+    running.load()
+    _not_a_tables_file(tmp_path / "tables.rbt", kind)
+    result_save = running.save(make_tables(3))
+    assert result_save.generation >= 2
+    assert loaded(TableStore(tmp_path).load()).tables.tables == plain(make_tables(3).tables)
+    assert [k for k, _ in result_save.events] == ["tables_corrupt"]
+
+
+@pytest.mark.parametrize("kind", ["directory", "fifo"])
+def test_a_backup_that_is_no_file_does_not_block_saving(tmp_path: Path, kind: str) -> None:
+    store = TableStore(tmp_path, wall_clock=lambda: 0.0)
+    store.save(make_tables(1))
+    store.save(make_tables(2))
+    _not_a_tables_file(tmp_path / "tables.rbt.prev", kind)
+    store.save(make_tables(3))  # the backup's place is cleared (kept aside), the save goes on
+    assert (tmp_path / "tables.rbt.prev.corrupt-19700101T000000Z").exists()
+    assert read_generation(tmp_path / "tables.rbt") == 3
+    assert read_generation(tmp_path / "tables.rbt.prev") == 2
+    assert not (tmp_path / "tables.rbt.prev.tmp").exists()
+
+
+def read_generation(path: Path) -> int:
+    from robotd.persist import read_file
+
+    return read_file(path).header.generation
+
+
+def test_a_fifo_or_a_device_is_refused_at_once_by_the_reader(tmp_path: Path) -> None:
+    from robotd.persist import read_file
+
+    fifo = tmp_path / "x.rbt"
+    os.mkfifo(fifo)
+    with pytest.raises(TableError, match="is a FIFO, not a tables file"):
+        read_file(fifo)  # returns at once: opened without blocking
+    with pytest.raises(TableError, match="is a device, not a tables file"):
+        read_file("/dev/zero")  # not 256 MiB of zeros first
