@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 from robotd.clock import Clock, RealClock, SimClock
 from robotd.config import DEFAULT_CONFIG_PATH, Config, load_config, with_overrides
-from robotd.errors import ConfigError, RobotdError
+from robotd.errors import ConfigError
 from robotd.hal.base import PowerStatus
 from robotd.hal.bundle import Hal, Outcome
 from robotd.hal.registry import create_hal, hal_settings
@@ -83,6 +83,8 @@ class Daemon:
         self._started_mono = self.clock.monotonic()  # uptime on the daemon's clock, as mono
         self._last_power: PowerStatus | None = None
         self._link_stats: dict[str, int] | None = None  # the HAL link's, at the last health
+        #: the last save at shutdown failed or did not finish (the exit code says so)
+        self.tables_lost = False
         self.hal: Hal | None = None
         self.brain: AsmBrain | None = None
         self.pipeline: Pipeline | None = None
@@ -179,9 +181,16 @@ class Daemon:
             self.brain.commit_episode()
             if self.brain.changes() != self._saved_changes:
                 self.autosaver.mark_dirty()
-        if self.autosaver is not None and not self.autosaver.close(
-                self._snapshot if self.brain else None, timeout_s=SHUTDOWN_SAVE_TIMEOUT_S):
-            log.error("the last save did not finish within %.1f s", SHUTDOWN_SAVE_TIMEOUT_S)
+        if self.autosaver is not None:
+            if not self.autosaver.close(self._snapshot if self.brain else None,
+                                        timeout_s=SHUTDOWN_SAVE_TIMEOUT_S):
+                self.tables_lost = True
+                log.error("the last save did not finish within %.1f s",
+                          SHUTDOWN_SAVE_TIMEOUT_S)
+            elif self.autosaver.dirty:  # it finished, and failed: the changes are not on disk
+                self.tables_lost = True
+                log.error("the last save failed: what was learned since the last good save "
+                          "is lost")
         if self.telemetry is not None and self._ready:
             self.telemetry.event("stopped", f"robotd stopped after {self.tick_count} ticks")
         closers: list[Callable[[], object]] = []
@@ -347,8 +356,8 @@ class Daemon:
                 continue
             exc = future.exception()
             if exc is not None:
-                log.error("saving the tables (%s) failed: %s", reason, exc)
-                self._event("tables_save_failed", str(exc), level="error", reason=reason)
+                # The autosaver has logged it and sent tables_save_failed (with its retry).
+                log.debug("the %s save failed: %s", reason, exc)
             else:
                 result = future.result()
                 self._event("tables_saved", f"generation {result.generation} saved",
@@ -359,7 +368,8 @@ class Daemon:
     def _table_event(self, kind: str, detail: dict[str, Any]) -> None:
         message = str(detail.get("message", kind))  # robotd.persist has logged it already
         data = {k: v for k, v in detail.items() if k != "message"}
-        self._event(kind, message, level="warning", **data)
+        self._event(kind, message, level="error" if kind == "tables_save_failed" else "warning",
+                    **data)
 
     def _check_link(self, stats: dict[str, int]) -> None:
         """The link's counters for ``health``; a board that restarted is an event."""
@@ -595,8 +605,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     daemon.install_signal_handlers()
     try:
         daemon.setup()
-        return daemon.run()
-    except RobotdError:
-        raise
+        code = daemon.run()
     finally:
         daemon.close()
+    # Stopped as asked, but what it learned since its last good save is not on disk: not 0,
+    # so that systemd (and whoever stopped it) can tell.
+    return 1 if daemon.tables_lost and code == 0 else code

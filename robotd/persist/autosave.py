@@ -256,8 +256,11 @@ class Autosaver:
                 self.last_result = result
             else:
                 self._failures += 1
-                delay_s = min(self.max_interval_s,
-                              max(RETRY_MIN_S, self.debounce_s) * 2 ** (self._failures - 1))
+                # Backoff from the debounce, at most max_interval_s, never under a second
+                # (max_interval_s = 0, "save at once", must not retry a failing disk per tick).
+                delay_s = max(RETRY_MIN_S, min(
+                    self.max_interval_s,
+                    max(RETRY_MIN_S, self.debounce_s) * 2 ** (self._failures - 1)))
                 self._retry_after_s = now_s + delay_s
                 # The snapshot's changes are still unsaved.
                 if self._first_change_s is None:

@@ -56,8 +56,15 @@ def export_tables(state_dir: str | os.PathLike[str], output: str, *,
             raise TableError(f"{output}: exists; give --force to overwrite it")
     loaded, data, from_backup = store.read_current()  # the very bytes that were verified
     if output == "-":
-        sys.stdout.buffer.write(data)
-        sys.stdout.buffer.flush()
+        try:
+            sys.stdout.buffer.write(data)
+            sys.stdout.buffer.flush()
+        except OSError as exc:  # a closed pipe, a full device: the copy is not whole
+            if isinstance(exc, BrokenPipeError):  # nothing more can go out there
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, sys.stdout.fileno())
+            raise TableError(f"standard output: the export was not written whole: "
+                             f"{exc.strerror or exc}") from None
     else:
         target = Path(output)
         if target.is_dir():

@@ -99,3 +99,51 @@ def test_the_link_counters_are_in_health_and_a_board_restart_is_an_event(tmp_pat
     restarts = [p for t, p in messages if t == "event" and p["kind"] == "board_restarted"]
     assert len(restarts) == 1 and restarts[0]["level"] == "warning"
     assert restarts[0]["data"]["board_resets"] == 1
+
+
+def test_a_failed_last_save_is_not_a_clean_exit(tmp_path: Path, monkeypatch) -> None:
+    from robotd import daemon as daemon_module
+    from robotd.errors import TableError
+
+    config = with_overrides(Config(), persist={"state_dir": str(tmp_path / "state")},
+                            telemetry={"endpoint": "tcp://127.0.0.1:*"},
+                            control={"endpoint": "tcp://127.0.0.1:*"})
+    daemon = Daemon(config, clock=SimClock(), max_ticks=50)
+    daemon.setup()
+    assert daemon.store is not None
+    daemon.run()
+
+    def disk_full(*args: object, **kwargs: object) -> None:
+        raise TableError("tables.rbt: cannot save the tables: No space left on device")
+
+    monkeypatch.setattr(daemon.store, "save", disk_full)
+    daemon.close()
+    assert daemon.tables_lost  # it learned in 50 ticks, and the save at the stop failed
+
+    # ... and `robotd run` exits 1 then, not 0.
+    class Stopped:
+        def __init__(self, *args: object, **kwargs: object) -> None:
+            self.tables_lost = True
+
+        def install_signal_handlers(self) -> None:
+            pass
+
+        def setup(self) -> None:
+            pass
+
+        def run(self) -> int:
+            return 0
+
+        def close(self) -> None:
+            pass
+
+    monkeypatch.setattr(daemon_module, "Daemon", Stopped)
+    import robotd.logs
+
+    monkeypatch.setattr(robotd.logs, "setup_logging", lambda level: None)  # pytest's logging
+    from robotd.cli import main
+
+    empty = tmp_path / "empty.toml"
+    empty.write_text("")
+    assert main(["run", "--fast", "--config", str(empty), "--state-dir",
+                 str(tmp_path / "s2")]) == 1
