@@ -85,6 +85,7 @@ class Daemon:
         self._link_stats: dict[str, int] | None = None  # the HAL link's, at the last health
         #: the last save at shutdown failed or did not finish (the exit code says so)
         self.tables_lost = False
+        self._tables_source = "fresh"  # what the tables came from at the start
         self.hal: Hal | None = None
         self.brain: AsmBrain | None = None
         self.pipeline: Pipeline | None = None
@@ -141,6 +142,8 @@ class Daemon:
         assert self.store is not None and self.brain is not None
         loaded = self.store.load(expected_signature=self.brain.signature())
         tables = loaded.tables
+        self._tables_source = ("fresh" if tables is None
+                               else "backup" if loaded.used_backup else "file")
         if tables is not None:
             self.brain.load_state_dict({"tables": dict(tables.tables),
                                         "plan": dict(tables.plan)})
@@ -450,7 +453,15 @@ class Daemon:
             "episode": self.episode,
             "uptime_s": round(self.clock.monotonic() - self._started_mono, 1),
             **({"link": self._link_stats} if self._link_stats is not None else {}),
+            **self._tables_health(),
         }
+
+    def _tables_health(self) -> dict[str, Any]:
+        """Where the tables stand: for a late joiner, who missed the events at the start."""
+        if self.store is None or self.autosaver is None:
+            return {}
+        return {"tables": {"generation": self.store.generation, "source": self._tables_source,
+                           "save_failures": self.autosaver.failures}}
 
     def status(self) -> dict[str, Any]:
         """The reply to the control command ``status``."""

@@ -40,6 +40,15 @@ class TelemetryStats(TypedDict):
     encode_errors: int  # payloads that could not be encoded (a bug; each is logged)
 
 
+class TablesHealth(TypedDict):
+    """``health.tables``: the learned tables on disk."""
+
+    generation: int  # the newest generation on disk (0: none saved yet)
+    source: str  # what they came from at the start: "file", "backup" (the current file was
+    # damaged or missing), "fresh" (no usable file)
+    save_failures: int  # saves failed in a row since the last good one (0: all is well)
+
+
 class HealthFields(TypedDict):
     """``health``: is the loop keeping time, and are the devices well."""
 
@@ -63,6 +72,7 @@ class HealthFields(TypedDict):
     # the robot backend's link counters, since the daemon started (serial://: frames_rx,
     # frames_tx, bad_frames, crc_errors, retries, nacks, connects, failures, board_resets)
     link: NotRequired[dict[str, int]]
+    tables: NotRequired[TablesHealth]
 
 
 class Detection(TypedDict):

@@ -105,6 +105,12 @@ class Autosaver:
             self._last_change_s = now_s
 
     @property
+    def failures(self) -> int:
+        """Saves that failed in a row since the last one that worked (0: all is well)."""
+        with self._cond:
+            return self._failures
+
+    @property
     def dirty(self) -> bool:
         """Whether there are changes no save has taken a snapshot of yet."""
         with self._cond:

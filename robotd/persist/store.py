@@ -117,6 +117,11 @@ class TableStore:
         self._created_s: float | None = None
         self._lock_fd: int | None = None
 
+    @property
+    def generation(self) -> int:
+        """The newest generation known to be on disk (0: none yet)."""
+        return self._generation
+
     # --- the state directory ---------------------------------------------------------------
 
     def check_writable(self) -> None:

@@ -75,6 +75,9 @@ def test_the_link_counters_are_in_health_and_a_board_restart_is_an_event(tmp_pat
         assert daemon.telemetry is not None and daemon.hal is not None
         assert daemon.hal.link_stats is None  # the simulator has no link
         assert "link" not in daemon.health()
+        # where the tables stand, for whoever missed the events at the start
+        assert daemon.health()["tables"] == {"generation": 0, "source": "fresh",
+                                             "save_failures": 0}
         sub.connect(daemon.telemetry.endpoint)
         time.sleep(0.3)
         daemon.hal.link_stats = lambda: dict(stats)
