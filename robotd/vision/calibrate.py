@@ -11,6 +11,8 @@ the picture would be taken for the object.
 
 from __future__ import annotations
 
+import json
+import re
 from dataclasses import dataclass
 from typing import Any, cast
 
@@ -21,6 +23,7 @@ import numpy.typing as npt
 from robotd.errors import UsageError, VisionInputError
 
 _MIN_SAT = 100  # below this a pixel is greyish: tinted walls and floors under warm light
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")  # a TOML key that needs no quotes
 _HUE_CLUSTER = 25  # hue units (of 180) around the peak that count as the object
 _HUE_MARGIN = 4
 _MIN_PIXELS = 20
@@ -40,6 +43,8 @@ class Suggestion:
     coverage: float  # share of the ROI's object pixels inside the range
     outside_pixels: int  # pixels in range in blobs that do not reach into the ROI
     outside_blob_px: int  # the largest blob of those
+    spill_pixels: int = 0  # pixels in range outside the ROI, of blobs that reach into it
+    roi_px: int = 0  # the ROI's area
 
     def ranges(self) -> dict[str, int]:
         """The config keys and values."""
@@ -50,7 +55,8 @@ class Suggestion:
         """Plain fields for ``--json``."""
         return {"object": label, "range": self.ranges(), "pixels": self.pixels,
                 "coverage": round(self.coverage, 4), "outside_pixels": self.outside_pixels,
-                "outside_largest_blob_px": self.outside_blob_px}
+                "outside_largest_blob_px": self.outside_blob_px,
+                "spill_pixels": self.spill_pixels}
 
     def toml(self, label: str, note: str = "") -> str:
         """The ``[vision.objects.LABEL]`` table to paste into the config, with comments."""
@@ -61,10 +67,17 @@ class Suggestion:
                      "inside this range")
         lines.append(f"# outside the ROI: {self.outside_pixels} pixels in range, largest blob "
                      f"{self.outside_blob_px} px")
+        lines.append(f"# beyond the ROI, joined to what is in it: {self.spill_pixels} pixels")
         if self.outside_blob_px >= _MIN_PIXELS:
             lines.append("# WARNING: something else in this frame falls in the range; raise "
                          "sat_min/val_min or narrow the hue, or raise min_area_px above it")
-        lines.append(f"[vision.objects.{label}]")
+        if self.spill_pixels > 2 * self.roi_px:
+            lines.append("# WARNING: the range's blob reaching into the ROI spreads over more "
+                         "than twice the ROI's area beyond it: the background around the "
+                         "object matches too; draw the ROI tight around the object")
+        # A bare TOML key is ASCII letters, digits, _ and -; any other label is quoted.
+        key = label if _BARE_KEY.fullmatch(label) else json.dumps(label, ensure_ascii=False)
+        lines.append(f"[vision.objects.{key}]")
         lines.extend(f"{key} = {value}" for key, value in self.ranges().items())
         return "\n".join(lines) + "\n"
 
@@ -132,5 +145,8 @@ def _evaluate(hsv: npt.NDArray[np.uint8], roi: tuple[int, int, int, int],
     areas = stats[others, cv2.CC_STAT_AREA] if others.size else np.zeros(0, np.int32)
     outside = int(areas.sum())
     largest = int(areas.max()) if areas.size else 0
+    ours = ours[ours > 0]
+    in_roi = int(np.count_nonzero(labels[y:y + h, x:x + w]))
+    spill = int(stats[ours, cv2.CC_STAT_AREA].sum()) - in_roi if ours.size else 0
     return Suggestion(hue_min, hue_max, sat_min, 255, val_min, 255, len(members),
-                      float(inside.mean()), outside, largest)
+                      float(inside.mean()), outside, largest, spill, w * h)

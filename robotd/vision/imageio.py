@@ -9,6 +9,7 @@ input image and never leaves a half-written output behind.
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -35,10 +36,18 @@ def read_bgr(path: str | os.PathLike[str]) -> npt.NDArray[np.uint8]:
     try:
         if where.is_dir():
             raise VisionInputError(f"{where}: is a directory, not an image file")
-        size = where.stat().st_size
-        if size > _MAX_BYTES:
-            raise VisionInputError(f"{where}: {size} bytes is too large for a camera image")
-        data = where.read_bytes()
+        mode = where.stat().st_mode
+        if not stat.S_ISREG(mode):  # a FIFO would block, /dev/zero never end
+            raise VisionInputError(f"{where}: not a regular file, not an image file")
+        # Opened without blocking (it could have become a FIFO since), read at most the limit.
+        fd = os.open(where, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+        with os.fdopen(fd, "rb") as stream:
+            if not stat.S_ISREG(os.fstat(stream.fileno()).st_mode):
+                raise VisionInputError(f"{where}: not a regular file, not an image file")
+            data = stream.read(_MAX_BYTES + 1)
+        if len(data) > _MAX_BYTES:
+            raise VisionInputError(f"{where}: over {_MAX_BYTES} bytes is too large for a "
+                                   "camera image")
     except OSError as exc:
         raise VisionInputError(f"{where}: cannot read: {exc.strerror or exc}") from None
     if not data:

@@ -43,8 +43,11 @@ def draw_inspection(image_bgr: npt.NDArray[np.uint8], extractor: ObjectExtractor
         text = f"{det.label} {det.bearing_deg:+.1f}d {det.distance_m:.2f}m"
         ty = y - 4 if y >= 14 else min(y + h + 12, out.shape[0] - 2)
         tx = min(max(x, 0), max(out.shape[1] - 8 * len(text), 0))
-        cv2.putText(out, text, (tx, ty), cv2.FONT_HERSHEY_PLAIN, 0.8, (0, 0, 0), 2,
-                    cv2.LINE_AA)
+        # A dark box behind the text: an outline drawn thicker has other glyph advances in
+        # OpenCV's Hershey fonts and smears the label over itself.
+        (tw, th), baseline = cv2.getTextSize(text, cv2.FONT_HERSHEY_PLAIN, 0.8, 1)
+        cv2.rectangle(out, (tx - 1, ty - th - 2), (tx + tw + 1, ty + baseline),
+                      (0, 0, 0), -1)
         cv2.putText(out, text, (tx, ty), cv2.FONT_HERSHEY_PLAIN, 0.8, (255, 255, 255), 1,
                     cv2.LINE_AA)
     return out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -100,6 +101,27 @@ def test_calibrate_suggests_a_range_that_finds_the_box(
     assert next(d["label"] for d in json.loads(out)["detections"]) == "box"
 
 
+def test_calibrate_warns_when_the_background_around_the_object_matches(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # A red box on an orange-brown floor: a loose ROI takes the floor's hue too, and the
+    # floor touches the ROI, so it is no "other blob" the first warning would name.
+    image = np.zeros((240, 320, 3), np.uint8)
+    image[:] = cv2.cvtColor(np.uint8([[[12, 170, 150]]]), cv2.COLOR_HSV2BGR)[0, 0]
+    image[90:140, 140:190] = cv2.cvtColor(np.uint8([[[177, 220, 200]]]), cv2.COLOR_HSV2BGR)[0, 0]
+    path = tmp_path / "floor.png"
+    cv2.imwrite(str(path), image)
+    code, loose, _ = run(["vision", "calibrate", str(path), "--object", "box", "--roi",
+                          "120,60,90,100"], capsys)
+    assert code == 0 and "WARNING: the range's blob reaching into the ROI spreads" in loose
+    code, tight, _ = run(["vision", "calibrate", str(path), "--object", "box", "--roi",
+                          "150,100,30,30", "--json"], capsys)
+    assert code == 0 and json.loads(tight)["spill_pixels"] < 2 * 30 * 30
+    # a label that is no bare TOML key comes out quoted, so the table loads
+    code, toml, _ = run(["vision", "calibrate", str(path), "--object", "Kiste_rötlich", "--roi",
+                         "150,100,30,30"], capsys)
+    assert code == 0 and '[vision.objects."Kiste_rötlich"]' in toml
+
+
 @pytest.mark.parametrize(("roi", "message"), [
     ("1,2,3", "four integers"), ("a,b,c,d", "four integers"), ("0,0,0,5", "positive"),
     ("300,200,50,50", "outside the 320x240 image"), ("0,200,40,40", "coloured pixels"),
@@ -128,7 +150,12 @@ def _bad_files(tmp: Path) -> dict[str, tuple[Path, str]]:
     truncated = tmp / "cut.png"
     _ok, png = cv2.imencode(".png", np.full((240, 320, 3), (10, 200, 30), np.uint8))
     truncated.write_bytes(png.tobytes()[:200])
+    fifo = tmp / "fifo.png"
+    if not fifo.exists():
+        os.mkfifo(fifo)
     return {
+        "fifo": (fifo, "not a regular file"),  # would block for ever
+        "device": (Path("/dev/zero"), "not a regular file"),  # would never end
         "empty": (empty, "the file is empty"),
         "text": (text, "not an image file"),
         "grey": (grey, "greyscale"),
@@ -142,7 +169,7 @@ def _bad_files(tmp: Path) -> dict[str, tuple[Path, str]]:
 
 
 @pytest.mark.parametrize("case", ["empty", "text", "grey", "grey_rgb", "wrong size", "16-bit",
-                                  "truncated", "missing", "directory"])
+                                  "truncated", "missing", "directory", "fifo", "device"])
 @pytest.mark.parametrize("command", ["detect", "inspect"])
 def test_bad_images_are_one_line_errors(case: str, command: str, tmp_path: Path,
                                         capsys: pytest.CaptureFixture[str]) -> None:
