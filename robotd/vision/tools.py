@@ -16,7 +16,7 @@ import json
 import math
 
 from robotd.config import Config, load_config
-from robotd.errors import UsageError
+from robotd.errors import UsageError, VisionInputError
 from robotd.hal.camera_model import PinholeCamera
 from robotd.vision.calibrate import parse_roi, suggest
 from robotd.vision.extract import ObjectExtractor
@@ -36,13 +36,21 @@ def _pan(args: argparse.Namespace) -> float:
     return pan
 
 
+def _check_image(extractor: ObjectExtractor, image: object, path: str) -> None:
+    """The extractor's check of the image, its error naming the file as every input error does."""
+    try:
+        extractor.check_image(image)
+    except VisionInputError as exc:
+        raise VisionInputError(f"{path}: {exc}") from None
+
+
 def cmd_detect(args: argparse.Namespace) -> int:
     """Print the detections in one image (``--json``: one JSON document)."""
     config = load_config(args.config)
     pan = _pan(args)
     image = read_bgr(args.image)
     extractor = _extractor(config)
-    extractor.check_image(image)
+    _check_image(extractor, image, args.image)
     detections = extractor.detect(image, pan)
     if args.json:
         height, width = image.shape[:2]
@@ -52,7 +60,8 @@ def cmd_detect(args: argparse.Namespace) -> int:
     if not detections:
         print(f"{args.image}: no objects found ({', '.join(extractor.labels)})")
     for d in detections:
-        print(f"{d.label:8s} bearing {d.bearing_deg:+7.2f} deg  distance {d.distance_m:5.2f} m  "
+        bearing = round(d.bearing_deg, 2) + 0.0  # + 0.0: never "-0.00"
+        print(f"{d.label:8s} bearing {bearing:+7.2f} deg  distance {d.distance_m:5.2f} m  "
               f"area {d.area_px:6d} px  centroid ({d.centroid_px[0]:6.1f}, "
               f"{d.centroid_px[1]:6.1f})  confidence {d.confidence:.2f}")
     return 0
@@ -66,7 +75,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     pan = _pan(args)
     image = read_bgr(args.image)
     extractor = _extractor(config)
-    extractor.check_image(image)
+    _check_image(extractor, image, args.image)
     detections = extractor.detect(image, pan)
     picture = draw_inspection(image, extractor, detections, pan)
     path = write_image(args.output, picture, keep=args.image)
