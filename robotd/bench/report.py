@@ -206,7 +206,10 @@ def format_report(document: dict[str, Any]) -> str:
             parts.append(f"({entry['wall_s']:.1f} s)")
         else:
             parts.append(f"{status}: {entry.get('error', '')}")
-    verdict = "every target met" if document["ok"] else "NOT every target met (see above)"
+    if not document.get("targets"):
+        verdict = "no target measured"
+    else:
+        verdict = "every target met" if document["ok"] else "NOT every target met (see above)"
     parts += ["", f"robotd bench: {verdict}"]
     return "\n".join(parts)
 
