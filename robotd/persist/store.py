@@ -272,7 +272,10 @@ class TableStore:
     def _remove_stale_temps(self) -> None:
         # Left by a save that was killed before its rename: never a published generation.
         for name in (TABLES_NAME + ".tmp", TABLES_NAME + ".prev.tmp"):
-            self._clear_temp(self.state_dir / name)
+            try:
+                self._clear_temp(self.state_dir / name)
+            except OSError as exc:  # the save will say so, with its reason, if it matters
+                log.warning("cannot remove %s: %s", self.state_dir / name, exc.strerror or exc)
 
     # --- saving ----------------------------------------------------------------------------
 
