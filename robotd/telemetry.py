@@ -92,8 +92,11 @@ class _Bucket:
         if elapsed_s > 0:
             tokens = self.tokens + elapsed_s * self.rate_hz
             if tokens > self.capacity:
+                # A stall lost tokens (half a message or more), not rounding or a late tick:
+                # 0.1 s steps in floating point overshoot 1.0 by 1e-16 all the time.
+                if tokens - self.capacity >= 0.5:
+                    self.overflowed = True
                 tokens = self.capacity
-                self.overflowed = True
             self.tokens = tokens
             self.last_s = now_s
         return self.tokens >= 1.0 - SLACK

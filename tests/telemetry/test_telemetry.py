@@ -102,6 +102,22 @@ def test_due_says_what_publish_will_do(publisher, clock):
         assert publisher.publish("perception", {"tick": 1}) == due
 
 
+def test_a_topic_keeps_its_rate_over_floating_point_ticks() -> None:
+    # 0.1 s steps summed in floating point overshoot a full bucket by 1e-16: that is no
+    # stall, and must not delay the staggered topics (5 Hz at 10 Hz ticks: every other tick).
+    from robotd.telemetry import _Bucket
+
+    for lag in (0.0, 0.5):
+        bucket = _Bucket(5.0, 1.0, 0.5, lag=lag)
+        t, sent = 0.0, 0
+        for _ in range(500):
+            t += 0.1
+            if bucket.ready(t):
+                bucket.take()
+                sent += 1
+        assert sent == 250, lag
+
+
 def test_topics_are_staggered_so_a_tick_encodes_at_most_two_messages(publisher, clock):
     def worst_of(ticks: int) -> int:
         worst = 0
