@@ -185,23 +185,28 @@ class PlanLearner:
             values = self.learner.q_values(plan_state(sbm, pf))
             visits = self.learner.visits(plan_state(sbm, pf))
             best = max(allowed, key=lambda i: (values[i], -i))
+            # The best pattern is knowledge once it is above the threshold and tried enough.
+            known = values[best] > self.dbm_threshold and visits[best] >= self.min_count
             for _, node, _ in list(sbm.all_dbms()):
                 if node.pf != pf:
                     continue
                 index = self._index.get(node.pattern)
-                if index is None or visits[index] == 0:
-                    continue  # no evidence yet (a designed DBM, an unknown pattern): keep it
-                node.reliability = values[index]
-                node.count = visits[index]
-                replaced = (index != best and values[best] > self.dbm_threshold
+                if index is None:
+                    continue  # a pattern this learner does not know: keep it as it is
+                tried = visits[index] > 0
+                if tried:  # a designed DBM keeps its own values until its pair is tried
+                    node.reliability = values[index]
+                    node.count = visits[index]
+                replaced = (known and index != best
                             and values[best] > node.reliability + REPLACE_MARGIN)
-                failed = (informed and visits[index] >= self.min_count
+                failed = (tried and informed and visits[index] >= self.min_count
                           and node.reliability < self.dbm_threshold / 2)
                 if replaced or failed:
                     remove(sbm, node)  # a better pattern replaces it, or it proved wrong
                     changed = True
-            if (values[best] > self.dbm_threshold and visits[best] >= self.min_count
-                    and sbm.find(pf, self.patterns[best]) is None):
+            # One DBM per filter and task: a new one only where none is left (one within the
+            # margin of the best keeps its place).
+            if known and not any(node.pf == pf for _, node, _ in sbm.all_dbms()):
                 sbm.dbms.append(DBM(pf, self.patterns[best], values[best], visits[best]))
                 changed = True
         if changed:

@@ -124,6 +124,34 @@ def test_a_better_pattern_replaces_a_filter_dbm_and_a_designed_one_waits_for_evi
     assert sbm.find("b", "p2") is not None
 
 
+def test_one_dbm_per_filter_a_near_tie_keeps_the_one_in_place() -> None:
+    # A pattern barely better (within REPLACE_MARGIN) neither replaces the filter's DBM nor
+    # joins it; and a designed DBM not tried yet is replaced by a clearly better learned
+    # one, never doubled.
+    plan_learner, sbm, _ = make(min_count=2)
+    state = ("task", "b")
+    q_row, visits = plan_learner.learner._table.rows(state)  # type: ignore[attr-defined]
+    q_row[1], visits[1] = 0.40, 3
+    plan_learner.consolidate(sbm)
+    assert [(n.pf, n.pattern) for _, n, _ in sbm.all_dbms()] == [("b", "p1")]
+    q_row[2], visits[2] = 0.43, 3  # better by less than the margin
+    plan_learner.consolidate(sbm)
+    assert [(n.pf, n.pattern) for _, n, _ in sbm.all_dbms()] == [("b", "p1")]
+    q_row[2] = 0.60  # now clearly better: it takes the place
+    plan_learner.consolidate(sbm)
+    assert [(n.pf, n.pattern) for _, n, _ in sbm.all_dbms()] == [("b", "p2")]
+
+    plan_learner, sbm, _ = make(min_count=2)
+    sbm.dbms = [DBM("b", "p0", reliability=0.5)]  # designed, untried
+    q_row, visits = plan_learner.learner._table.rows(state)  # type: ignore[attr-defined]
+    q_row[1], visits[1] = 0.52, 3  # learned, not better than the design by the margin
+    plan_learner.consolidate(sbm)
+    assert [(n.pf, n.pattern) for _, n, _ in sbm.all_dbms()] == [("b", "p0")]
+    q_row[1] = 0.8
+    plan_learner.consolidate(sbm)
+    assert [(n.pf, n.pattern) for _, n, _ in sbm.all_dbms()] == [("b", "p1")]
+
+
 def test_explore_picks_the_most_reliable_least_tried_allowed_pattern() -> None:
     plan_learner, sbm, _ = make(epsilon=0.0, repertoire=("p1", "p2", "p3"))
     seen = {plan_learner.explore(sbm, ["a"])[1] for _ in range(30)}
