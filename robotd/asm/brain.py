@@ -333,6 +333,8 @@ class AsmBrain:
         self._stale = 0
         self._repeats.clear()
         self.plan.reset()
+        # The robot is stopped at a reset: telemetry must not show the last episode's action.
+        self._last_command = MotorCommand(0.0, 0.0, 0.0, self.config.camera.tilt_deg, "stop")
 
     def set_mode(self, mode: str) -> None:
         """``learn`` or ``run``."""
