@@ -80,7 +80,7 @@ class HalConfig:
 
     url: str = "sim://pbig"
     camera_url: str = ""  # empty: the camera of the robot backend (the simulator has one)
-    trace: bool = False  # log every serial frame (pyserial's spy://)
+    trace: bool = False  # log every serial frame, decoded (robotd.hal.serial.trace, level info)
 
     def __post_init__(self) -> None:
         _check("://" in self.url, "url", self.url, "must be an URL such as sim://pbig")

@@ -46,7 +46,7 @@ class HalSettings:
     battery_empty_v: float = 6.0
     battery_full_v: float = 8.4
     seed: int | None = None
-    trace: bool = False  # log every protocol frame (pyserial's spy://)
+    trace: bool = False  # log every protocol frame, decoded (robotd.hal.serial.trace)
 
 
 def hal_settings(config: Config, clock: Clock) -> HalSettings:

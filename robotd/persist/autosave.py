@@ -274,10 +274,11 @@ class Autosaver:
                     self._last_change_s = now_s
                 self._events.append(("tables_save_failed",
                                      {"message": f"saving the tables failed: {error}; "
-                                                 f"retrying in {delay_s:.0f} s",
+                                                 f"retrying in {delay_s:.0f} s at the soonest",
                                       "error": str(error), "retry_in_s": delay_s,
                                       "failures": self._failures}))
-                log.error("saving the tables failed (%s); retrying in %.0f s", error, delay_s)
+                log.error("saving the tables failed (%s); retrying in %.0f s at the soonest",
+                          error, delay_s)
             self._busy = False
             self._cond.notify_all()
         for future in futures:
