@@ -45,7 +45,10 @@ def join(publisher: TelemetryPublisher, clock: SimClock, sub: zmq.Socket,
             break
     else:
         raise AssertionError("the subscriber never connected")
-    drain(sub)
+    # Another message of the loop may still be on its way: drain until 50 ms of quiet, or a
+    # test's "exactly one message" would count it.
+    while drain(sub, 50):
+        pass
 
 
 def drain(sub: zmq.Socket, wait_ms: int = 0) -> list[tuple[str, dict]]:
