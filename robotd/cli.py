@@ -250,6 +250,12 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def detach_stdout() -> None:
+    """Point standard output at /dev/null (its reader went away): the exit's flush won't raise."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``robotd`` console script and of ``python -m robotd``."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -268,8 +274,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         # `robotd watch | head`: the reader went away; that is not an error of ours.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        detach_stdout()
         return 0
     except Exception as exc:
         if os.environ.get("ROBOTD_DEBUG"):

@@ -338,10 +338,7 @@ class TableStore:
                     moved.name)
         detail = {"message": f"{prev} is not a tables file; moved aside to {moved.name} "
                              "before saving", "file": str(prev), "moved_to": str(moved)}
-        if notify:
-            self._emit(events, "tables_corrupt", detail)
-        else:
-            events.append(("tables_corrupt", detail))
+        self._emit(events, "tables_corrupt", detail, notify=notify)
 
     @staticmethod
     def _clear_temp(path: Path) -> None:
@@ -370,10 +367,7 @@ class TableStore:
             log.warning("%s; moved it aside to %s before saving", exc, moved.name)
             detail = {"message": f"{exc}; moved aside to {moved.name} before saving",
                       "file": str(self.main_path), "error": str(exc), "moved_to": str(moved)}
-            if notify:
-                self._emit(events, "tables_corrupt", detail)
-            else:
-                events.append(("tables_corrupt", detail))
+            self._emit(events, "tables_corrupt", detail, notify=notify)
             return False
         self._generation = max(self._generation, header.generation)
         if self._created_s is None:
@@ -392,9 +386,11 @@ class TableStore:
     # --- events ----------------------------------------------------------------------------
 
     def _emit(self, events: list[tuple[str, dict[str, Any]]], kind: str,
-              detail: dict[str, Any]) -> None:
+              detail: dict[str, Any], *, notify: bool = True) -> None:
+        """Record an event; tell ``on_event`` too unless the caller passes it on itself."""
         events.append((kind, detail))
-        emit_event(self._on_event, kind, detail)
+        if notify:
+            emit_event(self._on_event, kind, detail)
 
 
 def emit_event(on_event: EventFn | None, kind: str, detail: dict[str, Any]) -> None:

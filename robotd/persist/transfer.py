@@ -61,8 +61,9 @@ def export_tables(state_dir: str | os.PathLike[str], output: str, *,
             sys.stdout.buffer.flush()
         except OSError as exc:  # a closed pipe, a full device: the copy is not whole
             if isinstance(exc, BrokenPipeError):  # nothing more can go out there
-                devnull = os.open(os.devnull, os.O_WRONLY)
-                os.dup2(devnull, sys.stdout.fileno())
+                from robotd.cli import detach_stdout
+
+                detach_stdout()
             raise TableError(f"standard output: the export was not written whole: "
                              f"{exc.strerror or exc}") from None
     else:

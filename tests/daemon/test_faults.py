@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import msgpack
 import zmq
@@ -13,33 +16,38 @@ from robotd.config import Config, with_overrides
 from robotd.daemon import Daemon
 
 
-def test_a_fault_and_its_recovery_are_events_and_show_in_health(tmp_path: Path) -> None:
+def _daemon(tmp_path: Path, *, health_hz: float = 10.0, max_ticks: int | None = None) -> Daemon:
+    """An in-process daemon on simulated time, loopback ephemeral ports, its own state."""
     config = with_overrides(Config(), persist={"state_dir": str(tmp_path / "state")},
                             telemetry={"endpoint": "tcp://127.0.0.1:*",
                                        "rates_hz": {**Config().telemetry.rates_hz,
-                                                    "health": 10.0}},
+                                                    "health": health_hz}},
                             control={"endpoint": "tcp://127.0.0.1:*"})
-    daemon = Daemon(config, clock=SimClock(), max_ticks=None)
+    return Daemon(config, clock=SimClock(), max_ticks=max_ticks)
+
+
+def _tick(daemon: Daemon, ticks: int, each: Callable[[int], None] = lambda i: None) -> None:
+    """``ticks`` ticks 0.1 s of simulated time apart, calling ``each(i)`` before tick i."""
+    for i in range(ticks):
+        each(i)
+        daemon.tick()
+        daemon.clock.sleep_until(daemon.clock.monotonic() + 0.1)  # type: ignore[attr-defined]
+
+
+@contextmanager
+def _listening(daemon: Daemon) -> Iterator[list[tuple[str, dict[str, Any]]]]:
+    """Set the daemon up with a SUB socket on its telemetry; the list fills at the end."""
     ctx = zmq.Context()
     sub = ctx.socket(zmq.SUB)
     sub.setsockopt(zmq.LINGER, 0)
     sub.setsockopt(zmq.SUBSCRIBE, b"")
+    messages: list[tuple[str, dict[str, Any]]] = []
     try:
         daemon.setup()
         assert daemon.telemetry is not None and daemon.hal is not None
         sub.connect(daemon.telemetry.endpoint)
-        time.sleep(0.3)
-        fault = {"drive": "serial: no reply for 0.5 s (reconnecting)",
-                 "power": "serial: no reply for 0.5 s (reconnecting)"}
-        daemon.hal.faults = lambda: dict(fault)  # type: ignore[method-assign]
-        for _ in range(5):
-            daemon.tick()
-            daemon.clock.sleep_until(daemon.clock.monotonic() + 0.1)  # type: ignore[attr-defined]
-        daemon.hal.faults = lambda: {}  # type: ignore[method-assign]
-        for _ in range(5):
-            daemon.tick()
-            daemon.clock.sleep_until(daemon.clock.monotonic() + 0.1)  # type: ignore[attr-defined]
-        messages = []
+        time.sleep(0.3)  # the subscription reaches the publisher
+        yield messages
         while sub.poll(200):
             topic, payload = sub.recv_multipart()
             messages.append((topic.decode(), msgpack.unpackb(payload, raw=False)))
@@ -47,6 +55,18 @@ def test_a_fault_and_its_recovery_are_events_and_show_in_health(tmp_path: Path) 
         daemon.close()
         sub.close()
         ctx.term()
+
+
+def test_a_fault_and_its_recovery_are_events_and_show_in_health(tmp_path: Path) -> None:
+    daemon = _daemon(tmp_path)
+    fault = {"drive": "serial: no reply for 0.5 s (reconnecting)",
+             "power": "serial: no reply for 0.5 s (reconnecting)"}
+    with _listening(daemon) as messages:
+        assert daemon.hal is not None
+        daemon.hal.faults = lambda: dict(fault)  # type: ignore[method-assign]
+        _tick(daemon, 5)
+        daemon.hal.faults = lambda: {}  # type: ignore[method-assign]
+        _tick(daemon, 5)
     events = [p for t, p in messages if t == "event"]
     faults = [e for e in events if e["kind"] == "fault"]
     assert {e["data"]["device"] for e in faults} == {"drive", "power"}
@@ -58,44 +78,24 @@ def test_a_fault_and_its_recovery_are_events_and_show_in_health(tmp_path: Path) 
 
 
 def test_the_link_counters_are_in_health_and_a_board_restart_is_an_event(tmp_path: Path) -> None:
-    config = with_overrides(Config(), persist={"state_dir": str(tmp_path / "state")},
-                            telemetry={"endpoint": "tcp://127.0.0.1:*",
-                                       "rates_hz": {**Config().telemetry.rates_hz,
-                                                    "health": 10.0}},
-                            control={"endpoint": "tcp://127.0.0.1:*"})
-    daemon = Daemon(config, clock=SimClock(), max_ticks=None)
-    ctx = zmq.Context()
-    sub = ctx.socket(zmq.SUB)
-    sub.setsockopt(zmq.LINGER, 0)
-    sub.setsockopt(zmq.SUBSCRIBE, b"")
+    daemon = _daemon(tmp_path)
     stats = {"frames_rx": 10, "crc_errors": 0, "board_resets": 0}
-    messages = []
-    try:
-        daemon.setup()
-        assert daemon.telemetry is not None and daemon.hal is not None
+
+    def step(i: int) -> None:
+        stats["frames_rx"] += 5
+        if i == 5:
+            stats["board_resets"] += 1  # the board's uptime went back
+            stats["crc_errors"] += 2
+
+    with _listening(daemon) as messages:
+        assert daemon.hal is not None
         assert daemon.hal.link_stats is None  # the simulator has no link
         assert "link" not in daemon.health()
         # where the tables stand, for whoever missed the events at the start
         assert daemon.health()["tables"] == {"generation": 0, "source": "fresh",
                                              "save_failures": 0}
-        sub.connect(daemon.telemetry.endpoint)
-        time.sleep(0.3)
         daemon.hal.link_stats = lambda: dict(stats)
-        for i in range(10):
-            stats["frames_rx"] += 5
-            if i == 5:
-                stats["board_resets"] += 1  # the board's uptime went back
-                stats["crc_errors"] += 2
-            daemon.tick()
-            daemon.clock.sleep_until(daemon.clock.monotonic() + 0.1)  # type: ignore[attr-defined]
-        time.sleep(0.2)
-        while sub.poll(100):
-            topic, payload = sub.recv_multipart()
-            messages.append((topic.decode(), msgpack.unpackb(payload, raw=False)))
-    finally:
-        daemon.close()
-        sub.close()
-        ctx.term()
+        _tick(daemon, 10, step)
     links = [p["link"] for t, p in messages if t == "health" and "link" in p]
     assert links and links[-1]["board_resets"] == 1 and links[-1]["crc_errors"] == 2
     assert links[-1]["frames_rx"] > links[0]["frames_rx"]
@@ -108,10 +108,7 @@ def test_a_failed_last_save_is_not_a_clean_exit(tmp_path: Path, monkeypatch) -> 
     from robotd import daemon as daemon_module
     from robotd.errors import TableError
 
-    config = with_overrides(Config(), persist={"state_dir": str(tmp_path / "state")},
-                            telemetry={"endpoint": "tcp://127.0.0.1:*"},
-                            control={"endpoint": "tcp://127.0.0.1:*"})
-    daemon = Daemon(config, clock=SimClock(), max_ticks=50)
+    daemon = _daemon(tmp_path, health_hz=Config().telemetry.rates_hz["health"], max_ticks=50)
     daemon.setup()
     assert daemon.store is not None
     daemon.run()
