@@ -3,15 +3,19 @@
 Every random number a learner uses comes from one ``numpy.random.Generator``, so a learner is
 deterministic for its seed.  Drawing scalars from a Generator costs about a microsecond each
 (the call, not the arithmetic), so uniforms are drawn 1024 at a time and handed out from a
-list; the sequence is still a pure function of the seed.
+list; the sequence is still a pure function of the seed.  The Generator is made at the first
+draw: ``numpy.random`` (numpy 2 loads it lazily; ~5 ms and ~2 MB with the OpenSSL it pulls in)
+is then loaded only by a learner that explores, never by a robot in run mode, and not on the
+way to READY=1.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 Exploration = Literal["epsilon", "softmax"]
 
@@ -21,12 +25,22 @@ _BATCH = 1024
 class Uniforms:
     """Uniform floats in [0, 1) from a seeded Generator, drawn in batches."""
 
-    __slots__ = ("_buffer", "_next", "rng")
+    __slots__ = ("_buffer", "_next", "_rng", "_seed")
 
     def __init__(self, seed: int | None) -> None:
-        self.rng = np.random.default_rng(seed)
+        self._seed = seed
+        self._rng: np.random.Generator | None = None
         self._buffer: list[float] = []
         self._next = 0
+
+    @property
+    def rng(self) -> np.random.Generator:
+        """The Generator, made from the seed at the first draw (the same sequence as at once)."""
+        if self._rng is None:
+            import numpy.random
+
+            self._rng = numpy.random.default_rng(self._seed)
+        return self._rng
 
     def __call__(self) -> float:
         """The next uniform number."""

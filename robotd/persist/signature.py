@@ -11,10 +11,10 @@ UTF-8), so another tool can recompute it (see docs/tables.md).
 
 from __future__ import annotations
 
-import hashlib
+import importlib
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from robotd.errors import TableError
@@ -22,6 +22,23 @@ from robotd.persist.errors import SignatureMismatchError
 from robotd.persist.plain import describe, key_path
 
 DIGEST_BYTES = 32
+
+
+def _sha256_constructor() -> Callable[[bytes], Any]:
+    # CPython's own SHA-256 (built into Debian's python3.11) first: hashlib would load OpenSSL's
+    # libcrypto (~3 MB resident, ~3 ms) at every start for this one 32-byte digest.
+    for name in ("_sha256", "_sha2"):  # the module's name in 3.11, and from 3.12
+        try:
+            constructor: Callable[[bytes], Any] = importlib.import_module(name).sha256
+        except (ImportError, AttributeError):
+            continue
+        return constructor
+    import hashlib  # a build without them has OpenSSL's
+
+    return hashlib.sha256
+
+
+_sha256 = _sha256_constructor()
 
 
 def canonical_json(signature: Mapping[str, Any]) -> bytes:
@@ -36,7 +53,7 @@ def canonical_json(signature: Mapping[str, Any]) -> bytes:
 
 def signature_digest(signature: Mapping[str, Any]) -> bytes:
     """SHA-256 of :func:`canonical_json` (32 bytes)."""
-    return hashlib.sha256(canonical_json(signature)).digest()
+    return bytes(_sha256(canonical_json(signature)).digest())
 
 
 def signature_differences(ours: Any, theirs: Any, path: str = "", *, here: str = "here",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import random
 import stat
@@ -29,6 +30,7 @@ from robotd.persist import (
 )
 from robotd.persist.format import _HEADER, HEADER_BYTES, MAX_FILE_BYTES, read_bytes
 from robotd.persist.migrations import Document
+from robotd.persist.signature import canonical_json
 
 from .tables_helpers import SIGNATURE, learner_of, make_tables, plain, rewrite_header
 
@@ -393,3 +395,9 @@ def test_the_garbage_collector_is_left_as_it_was() -> None:
         assert not gc.isenabled()
     finally:
         gc.enable()
+
+
+def test_signature_digest_is_sha256_of_the_canonical_json() -> None:
+    # Other tools recompute it with any SHA-256 (docs/tables.md); ours is CPython's own.
+    assert signature_digest(SIGNATURE) == hashlib.sha256(canonical_json(SIGNATURE)).digest()
+    assert signature_digest({"a": 1}) == hashlib.sha256(b'{"a":1}').digest()
