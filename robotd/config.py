@@ -67,6 +67,9 @@ class RobotConfig:
         _check(len(self.id) <= 64 and self.id.isprintable(), "id", self.id,
                "must be at most 64 printable characters")
         _positive(self, "wheel_base_mm", "max_speed_mm_s")
+        # The serial protocol carries speeds as signed 16-bit mm/s (docs/protocol.md).
+        _check(self.max_speed_mm_s <= 10_000, "max_speed_mm_s", self.max_speed_mm_s,
+               "must be at most 10000 (10 m/s)")
 
     @property
     def robot_id(self) -> str:
@@ -118,6 +121,10 @@ class PanTiltConfig:
     tilt_max_deg: float = 20.0
 
     def __post_init__(self) -> None:
+        # The serial protocol carries angles as signed 16-bit centidegrees (docs/protocol.md).
+        for name in ("pan_min_deg", "pan_max_deg", "tilt_min_deg", "tilt_max_deg"):
+            _check(-180 <= getattr(self, name) <= 180, name, getattr(self, name),
+                   "must be in [-180, 180]")
         _check(self.pan_min_deg < self.pan_max_deg, "pan_min_deg", self.pan_min_deg,
                "must be below pan_max_deg")
         _check(self.tilt_min_deg < self.tilt_max_deg, "tilt_min_deg", self.tilt_min_deg,

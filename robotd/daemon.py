@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 from robotd.clock import Clock, RealClock, SimClock
 from robotd.config import DEFAULT_CONFIG_PATH, Config, load_config, with_overrides
 from robotd.errors import ConfigError
+from robotd.fault_reports import FaultReporter
 from robotd.hal.base import PowerStatus
 from robotd.hal.bundle import Hal, Outcome
 from robotd.hal.registry import create_hal, hal_settings
@@ -47,6 +48,11 @@ log = logging.getLogger(__name__)
 RATE_WINDOW_TICKS = 50  # the tick rate in health is measured over this many ticks
 STATUS_INTERVAL_S = 2.0  # how often STATUS= goes to systemd
 SHUTDOWN_SAVE_TIMEOUT_S = 1.5  # SIGTERM must exit within 2 s, tables saved
+#: ticks in a row that may fail (an exception: a bug, a device call that broke its contract)
+#: before the daemon gives up and exits 1, for systemd to restart it: 5 s at 10 Hz
+MAX_FAILED_TICKS = 50
+#: distinct failures (type and place) logged with their traceback; the rest are only counted
+MAX_TICK_ERROR_KINDS = 32
 
 
 class Daemon:
@@ -77,6 +83,11 @@ class Daemon:
         self._last_watchdog_s = float("-inf")
         self._last_status_s = float("-inf")
         self._faults: dict[str, str] = {}
+        self._fault_reporter = FaultReporter()
+        #: ticks that raised, since the start (health.tick_errors), and in a row now
+        self.tick_errors = 0
+        self._failed_in_row = 0
+        self._tick_error_kinds: set[str] = set()
         self._saved_changes = 0
         self._saves: list[tuple[str, Future[SaveResult]]] = []
         self._cpu = _CpuMeter()
@@ -393,15 +404,16 @@ class Daemon:
         assert self.pipeline is not None
         tel = self.telemetry
         faults = self.hal.faults()
-        if faults != self._faults:
-            for name, detail in faults.items():
-                if self._faults.get(name) != detail:
-                    tel.event("fault", f"{name}: {detail}", level="warning", device=name)
-                    log.warning("fault: %s: %s", name, detail)
-            for name in set(self._faults) - set(faults):
-                tel.event("recovered", f"{name} is healthy again", device=name)
-                log.info("recovered: %s", name)
-            self._faults = faults
+        self._faults = faults
+        for report in self._fault_reporter.update(now_s, faults):
+            if report.fault is not None:
+                tel.event("fault", report.message, level="warning", device=report.device,
+                          changes=report.changes)
+                log.warning("fault: %s", report.message)
+            else:
+                tel.event("recovered", report.message, device=report.device,
+                          changes=report.changes)
+                log.info("recovered: %s", report.message)
         if self.hal.link_stats is not None and tel.due("health", now_s):
             self._check_link(self.hal.link_stats())
         if tel.due("health", now_s):
@@ -439,6 +451,7 @@ class Daemon:
             "rate_hz": round(self._rate_hz, 3),
             "target_hz": self.config.tick.rate_hz,
             "overruns": self.stats.overruns,
+            "tick_errors": self.tick_errors,
             "tick_ms_p50": round(summary["p50"], 4),
             "tick_ms_p99": round(summary["p99"], 4),
             "cpu_pct": round(self._cpu.percent(), 2),
@@ -492,7 +505,8 @@ class Daemon:
                 self._reload_requested = False
                 self._reload()
                 period_s = self.config.tick.period_s
-            self.tick()
+            if not self._guarded_tick():
+                return 1
             now_s = self.clock.monotonic()
             stamps.append(now_s)
             if len(stamps) >= 2 and stamps[-1] > stamps[0]:
@@ -503,6 +517,44 @@ class Daemon:
                 next_s = now_s  # do not try to catch up with a burst of ticks
             self.clock.sleep_until(next_s)
         return 0
+
+    def _guarded_tick(self) -> bool:
+        """One tick; one that raises is logged, counted and ridden out with the wheels stopped.
+
+        False once :data:`MAX_FAILED_TICKS` have failed in a row: a failure that does not clear
+        is the service manager's to handle (exit 1, restart).  While ticks fail, the watchdog
+        is not pinged (the tick pings it last).
+        """
+        try:
+            self.tick()
+        except Exception as exc:
+            self.tick_errors += 1
+            self._failed_in_row += 1
+            where = _raised_at(exc)
+            kind = f"{type(exc).__name__} at {where}"
+            if (kind not in self._tick_error_kinds
+                    and len(self._tick_error_kinds) < MAX_TICK_ERROR_KINDS):
+                self._tick_error_kinds.add(kind)
+                log.exception("a tick failed (%s); the wheels are stopped and the loop goes on",
+                              kind)
+                self._event("tick_error", f"a tick failed: {type(exc).__name__}: {exc}",
+                            level="error", where=where)
+            self._stop_wheels()
+            if self._failed_in_row >= MAX_FAILED_TICKS:
+                log.critical("%d ticks in a row failed (the last: %s): stopping",
+                             self._failed_in_row, kind)
+                return False
+            return True
+        self._failed_in_row = 0
+        return True
+
+    def _stop_wheels(self) -> None:
+        if self.hal is None:
+            return
+        try:
+            self.hal.drive.stop()
+        except Exception as exc:  # the drive itself may be what fails
+            log.debug("stopping the wheels after a failed tick: %s", exc)
 
     def _reload(self) -> None:
         if self.config_path is None:
@@ -597,6 +649,16 @@ def command_line_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]
     if args.log_level:
         overrides.setdefault("log", {})["level"] = args.log_level
     return overrides
+
+
+def _raised_at(exc: BaseException) -> str:
+    """``file:line`` of where ``exc`` was raised (the innermost frame of its traceback)."""
+    tb = exc.__traceback__
+    if tb is None:
+        return "?"
+    while tb.tb_next is not None:
+        tb = tb.tb_next
+    return f"{Path(tb.tb_frame.f_code.co_filename).name}:{tb.tb_lineno}"
 
 
 def cmd_run(args: argparse.Namespace) -> int:

@@ -56,6 +56,7 @@ class HealthFields(TypedDict):
     rate_hz: float  # measured tick rate
     target_hz: float  # the configured tick rate
     overruns: int  # ticks (since start) that took longer than one period
+    tick_errors: int  # ticks (since start) that raised: logged, ridden out, wheels stopped
     tick_ms_p50: float  # tick duration, median over the recent window
     tick_ms_p99: float
     cpu_pct: float  # process CPU over the last interval, percent of one core
@@ -276,7 +277,7 @@ def example_fields(topic: str) -> dict[str, Any]:
     """Realistic fields of one ``topic`` message (docs, tests and the benchmark use them)."""
     if topic == "health":
         health: HealthFields = {
-            "tick": 1234, "rate_hz": 9.98, "target_hz": 10.0, "overruns": 2,
+            "tick": 1234, "rate_hz": 9.98, "target_hz": 10.0, "overruns": 2, "tick_errors": 0,
             "tick_ms_p50": 6.1, "tick_ms_p99": 14.8, "cpu_pct": 31.5, "rss_kb": 145612,
             "faults": {"camera": "no frame for 1.2 s, reconnecting"}, "mode": "learn",
             "paused": False, "battery_v": 7.82, "episode": 17, "uptime_s": 123.4,

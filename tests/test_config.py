@@ -66,6 +66,10 @@ def test_a_new_object_can_be_added() -> None:
     ({"persist": {"debounce_s": 10, "max_interval_s": 5}},
      "[persist] max_interval_s = 5.0: must be at least debounce_s"),
     ({"robot": "r1"}, "[top level] robot = 'r1': expected a table"),
+    # what the serial protocol's 16-bit fields cannot carry
+    ({"pantilt": {"pan_max_deg": 400}}, "[pantilt] pan_max_deg = 400.0: must be in [-180, 180]"),
+    ({"robot": {"max_speed_mm_s": 40000}},
+     "[robot] max_speed_mm_s = 40000.0: must be at most 10000"),
     ({"nonsense": {}}, "[top level]: unknown key 'nonsense'"),
 ])
 def test_bad_values_name_the_key_and_the_value(data: dict, message: str) -> None:

@@ -60,10 +60,11 @@ class PbigGeometry:
     """The geometric predicates of the PBIG task, shared by filters and reward states.
 
     *Aligned* and *facing* are Schmitt triggers: once true they stay true until the error
-    exceeds ``hysteresis`` times the tolerance.  Estimates of bearings jitter by a few degrees
-    (more when the box is off to the side, seen by a turning head), and without the latch
-    the ``in_position`` stimulus would flicker on and off as the robot turns toward the box,
-    handing the robot back and forth between ``turn`` and ``move-to-the-position``.  One
+    exceeds ``hysteresis`` times the tolerance (for *facing* with the box touching, the
+    alignment's: a pushed box slips sideways on the bumper).  Estimates of bearings jitter by
+    a few degrees (more when the box is off to the side, seen by a turning head), and without
+    the latch the ``in_position`` stimulus would flicker on and off as the robot turns toward
+    the box, handing the robot back and forth between ``turn`` and ``move-to-the-position``.  One
     instance per brain (its latches are state); :meth:`reset` at each new episode.
     """
 
@@ -96,6 +97,11 @@ class PbigGeometry:
         tol = cfg.align_tol_deg * (widen if self._aligned else 1.0)
         self._aligned = gap <= tol and nearer and close
         face = cfg.face_tol_deg * (widen if self._facing else 1.0)
+        if self._facing and p.band("box") == 0:
+            # Pushing: with the box against the bumper a few centimetres of sideways slip
+            # swing its bearing by tens of degrees, and the push (which steers to keep the
+            # line) still works; only losing the line (aligned) ends "facing" then.
+            face = max(face, cfg.align_tol_deg * widen)
         self._facing = self._aligned and abs(p.bearing_deg("box")) <= face
 
     def aligned(self, p: Percept) -> bool:

@@ -145,6 +145,11 @@ class SerialLink:
     @property
     def fault(self) -> str | None:
         """The link's current fault, or ``None`` when the board answers."""
+        thread = self._thread
+        if thread is not None and not thread.is_alive() and not self._stop.is_set():
+            # Nothing should get past _run's guard; if something does, the snapshot is frozen
+            # and must not pass for a healthy robot.
+            return "serial: the I/O thread stopped (restart robotd)"
         with self._lock:
             return self._fault
 
@@ -197,6 +202,11 @@ class SerialLink:
                 except (serial.SerialException, OSError, ValueError) as exc:
                     self._fail(f"serial: cannot open {self.port_url}: {reason_of(exc)} "
                                "(reconnecting)", now, stop_wheels=False)
+                except Exception as exc:  # as below: the thread must live on
+                    log.exception("serial link: unexpected error opening %s", self.port_url)
+                    self._fail(f"serial: cannot open {self.port_url}: internal error, "
+                               f"{type(exc).__name__}: {exc} (reconnecting)", now,
+                               stop_wheels=False)
                 continue
             try:
                 self._service()
@@ -204,6 +214,11 @@ class SerialLink:
                 log.debug("serial I/O error: %s", exc)
                 self._fail("serial: device lost (reconnecting)", time.monotonic(),
                            stop_wheels=False)
+            except Exception as exc:  # a bug here must not leave a frozen, "healthy" board
+                reason = f"serial: internal error, {type(exc).__name__}: {exc} (reconnecting)"
+                if reason != self._fault:
+                    log.exception("serial link: unexpected error")
+                self._fail(reason, time.monotonic())
         self._shutdown()
 
     def _connect(self, now: float) -> None:

@@ -162,6 +162,17 @@ class CommandTracker:
         return min(deadlines)
 
 
+#: a 32-bit millisecond uptime wraps every 49.7 days: a step back of which the modular step
+#: forward is at most this is that wrap, not a board restart
+UPTIME_WRAP_WINDOW_MS = 60_000
+
+
+def board_restarted(last_uptime_ms: int, uptime_ms: int) -> bool:
+    """Whether a board's uptime going from ``last`` to ``uptime_ms`` means it restarted."""
+    wrapped = (uptime_ms - last_uptime_ms) % (1 << 32) <= UPTIME_WRAP_WINDOW_MS
+    return uptime_ms < last_uptime_ms and not wrapped
+
+
 class TickOdometry:
     """Cumulative wheel distances from the board's cumulative, wrapping, restartable ticks."""
 
@@ -178,7 +189,7 @@ class TickOdometry:
     def update(self, status: p.Status) -> bool:
         """Take a status; returns True if it shows that the board restarted."""
         last = self._last
-        restarted = last is not None and status.uptime_ms < last.uptime_ms
+        restarted = last is not None and board_restarted(last.uptime_ms, status.uptime_ms)
         if not (self._rebase or restarted or last is None
                 or last.ticks_per_100mm != status.ticks_per_100mm):
             per_mm = status.ticks_per_mm

@@ -100,6 +100,9 @@ class V4l2Camera(Camera):
     @property
     def fault(self) -> str | None:
         """The capture thread's fault, or a stale picture, or ``None``."""
+        thread = self._thread
+        if thread is not None and not thread.is_alive() and not self._stop.is_set():
+            return f"camera {self.device}: the capture thread stopped (restart robotd)"
         with self._lock:
             if self._fault is not None:
                 return self._fault
@@ -143,12 +146,20 @@ class V4l2Camera(Camera):
             if self._cap is None:
                 self._reconnect()
                 continue
-            ok, image = self._cap.read()
-            if self._stop.is_set():
-                break
-            if ok and image is not None:
+            try:
+                ok, image = self._cap.read()
+                if self._stop.is_set():
+                    break
+                if ok and image is not None:
+                    failures = 0
+                    self._publish(image)
+                    continue
+            except Exception as exc:  # cv2.error from a driver, a bad frame: reconnect
+                reason = f"camera {self.device}: {type(exc).__name__}: {exc} (reconnecting)"
+                if reason != self._fault:
+                    log.exception("camera %s: unexpected error", self.device)
                 failures = 0
-                self._publish(image)
+                self._lost(reason)
                 continue
             failures += 1
             if failures >= self.timing.failed_reads:

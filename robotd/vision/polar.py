@@ -310,6 +310,13 @@ class PolarBeliefs:
                     rows.append((0.0, 0.0, 0.0, 0.0, -800.0))
                     floors.append(1.0)
                     continue
+                if not (math.isfinite(m.bearing_deg) and math.isfinite(m.distance_m)
+                        and math.isfinite(m.confidence)):
+                    # A garbage detection says nothing (one NaN would poison every cell
+                    # for good): a factor of 1, this object's belief left as it was.
+                    rows.append((0.0, 0.0, 0.0, 0.0, 0.0))
+                    floors.append(0.0)
+                    continue
                 c = min(max(m.confidence, 1e-3), 1.0)
                 var_b = self._var_bearing / c + self._var_bearing_cell
                 var_r = self._var_range / c + self._var_range_cell
@@ -335,6 +342,12 @@ class PolarBeliefs:
         if factor is not None:
             self.p *= factor
         total = self.p.sum(axis=1, keepdims=True)
+        if not np.isfinite(total).all() or not (total > 0.0).all():
+            # Defence in depth (a non-finite or vanished belief never recovers by updates):
+            # such an object starts afresh, the others are normalised as usual.
+            bad = ~(np.isfinite(total[:, 0]) & (total[:, 0] > 0.0))
+            self.p[bad] = 1.0 / self.cells
+            total[bad] = 1.0
         total *= 1.0 / (1.0 - _UNIFORM_MIX)
         self.p /= total
         self.p += _UNIFORM_MIX / self.cells

@@ -154,6 +154,19 @@ def test_pbig_geometry_and_filters() -> None:
     assert not GEO.aligned(percept(box=(2.0, 2.0), goal=(1.0, 1.0)))
 
 
+def test_facing_holds_while_pushing_a_box_that_slips_along_the_bumper() -> None:
+    geo = PbigGeometry(AsmConfig())
+    assert geo.facing(percept(box=(2.0, 0.15), goal=(-1.0, 1.5)))  # touching, straight ahead
+    # The box slid: 16 deg off straight ahead, still on the line to the goal (gap 14 deg).
+    assert geo.facing(percept(box=(16.0, 0.15), goal=(2.0, 1.5)))
+    # Off the line: no longer facing (nor in position).
+    assert not geo.facing(percept(box=(30.0, 0.15), goal=(2.0, 1.5)))
+    # Not touching, the facing tolerance is the facing one: 16 deg off is not facing.
+    geo.reset()
+    assert geo.facing(percept(box=(2.0, 0.5), goal=(-1.0, 1.5)))
+    assert not geo.facing(percept(box=(16.0, 0.5), goal=(2.0, 1.5)))
+
+
 PHI = BearingStates(AsmConfig().phi_edges_deg)
 STATES = PbigStates(BEARINGS, PHI)
 

@@ -147,3 +147,53 @@ def test_a_failed_last_save_is_not_a_clean_exit(tmp_path: Path, monkeypatch) -> 
     empty.write_text("")
     assert main(["run", "--fast", "--config", str(empty), "--state-dir",
                  str(tmp_path / "s2")]) == 1
+
+
+def test_a_tick_that_raises_is_counted_and_ridden_out_with_the_wheels_stopped(
+        tmp_path: Path) -> None:
+    daemon = _daemon(tmp_path, max_ticks=30)
+    with _listening(daemon) as messages:
+        assert daemon.pipeline is not None and daemon.hal is not None
+        real = daemon.pipeline.sense_and_decide
+        calls = []
+        stops = []
+        real_stop = daemon.hal.drive.stop
+
+        def flaky(now_s: float, **kwargs: Any) -> Any:
+            calls.append(now_s)
+            if len(calls) in (5, 6, 7, 20):  # one kind of failure, four times
+                raise ZeroDivisionError("a bug")
+            return real(now_s, **kwargs)
+
+        def stop() -> None:
+            stops.append(1)
+            real_stop()
+
+        daemon.pipeline.sense_and_decide = flaky  # type: ignore[method-assign]
+        daemon.hal.drive.stop = stop  # type: ignore[method-assign]
+        assert daemon.run() == 0  # 30 good ticks, and the 4 failed ones between them
+        assert daemon.tick_count == 30 and len(calls) == 34
+        assert daemon.tick_errors == 4 and len(stops) >= 4
+        assert daemon.health()["tick_errors"] == 4
+    errors = [p for t, p in messages if t == "event" and p["kind"] == "tick_error"]
+    assert len(errors) == 1  # one kind: one event, one traceback in the log
+    assert "ZeroDivisionError: a bug" in errors[0]["message"]
+    assert errors[0]["data"]["where"].startswith("test_faults.py:")
+
+
+def test_ticks_failing_in_a_row_end_the_run_with_exit_1(tmp_path: Path) -> None:
+    from robotd.daemon import MAX_FAILED_TICKS
+
+    daemon = _daemon(tmp_path, max_ticks=10 * MAX_FAILED_TICKS)
+    try:
+        daemon.setup()
+        assert daemon.pipeline is not None
+
+        def broken(now_s: float, **kwargs: Any) -> Any:
+            raise RuntimeError("always")
+
+        daemon.pipeline.sense_and_decide = broken  # type: ignore[method-assign]
+        assert daemon.run() == 1
+        assert daemon.tick_errors == MAX_FAILED_TICKS
+    finally:
+        daemon.close()

@@ -10,6 +10,8 @@ from __future__ import annotations
 import os
 import time
 
+import pytest
+
 from robotd.hal.serial_board import SerialDrive
 
 
@@ -167,3 +169,39 @@ def test_tick_side_calls_never_block_through_a_fault_cycle(linked, wait_for) -> 
     took_s.sort()
     assert took_s[int(len(took_s) * 0.95)] < 0.005, f"p95 {took_s[int(len(took_s) * 0.95)]}"
     assert took_s[-1] < 0.1, f"a tick-side call took {took_s[-1] * 1000:.1f} ms"
+
+
+def test_an_internal_error_in_the_io_thread_is_a_fault_and_the_link_recovers(
+        linked, wait_for, monkeypatch) -> None:
+    hal, board, _ = linked
+    drive = _drive_forward(hal, board, wait_for)
+    link = drive.link
+    connects = link.stats.connects
+    real_handle = link._handle
+    failed = []
+
+    def handle_once_broken(item, now):  # a bug met once, in the middle of the I/O
+        if not failed:
+            failed.append(item)
+            raise KeyError("a bug")
+        real_handle(item, now)
+
+    monkeypatch.setattr(link, "_handle", handle_once_broken)
+    _assert_stopped_and_answering(hal, board, drive, wait_for, "serial: internal error, KeyError")
+    assert link._thread is not None and link._thread.is_alive()
+    _assert_recovers(hal, board, drive, wait_for, connects)
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
+def test_a_dead_io_thread_is_a_fault_not_a_frozen_healthy_board(linked, wait_for,
+                                                                monkeypatch) -> None:
+    hal, board, _ = linked
+    drive = _drive_forward(hal, board, wait_for)
+    link = drive.link
+    thread = link._thread
+    assert thread is not None
+    # Past every guard (here: the guard's own fault handling breaks), the thread ends.
+    monkeypatch.setattr(link, "_service", lambda: (_ for _ in ()).throw(KeyboardInterrupt()))
+    assert wait_for(lambda: not thread.is_alive())
+    assert drive.fault == "serial: the I/O thread stopped (restart robotd)"
+    assert hal.faults()["drive"] == drive.fault

@@ -10,6 +10,7 @@ from robotd.hal.serial_state import (
     CommandTracker,
     LinkTiming,
     TickOdometry,
+    board_restarted,
     reason_of,
     result_name,
     type_name,
@@ -39,6 +40,16 @@ def test_odometry_accumulates_across_wrap_rebases_and_restarts() -> None:
     assert odo.left_mm == before
     odo.update(_status(5200, 5000, uptime_ms=70, per_100mm=100))
     assert odo.left_mm == before + 100.0
+
+
+def test_the_uptime_wrapping_after_49_days_is_not_a_restart() -> None:
+    odo = TickOdometry()
+    odo.update(_status(1000, 1000, uptime_ms=2**32 - 30))
+    assert not odo.update(_status(1020, 1000, uptime_ms=20))  # 50 ms later, wrapped
+    assert odo.left_mm == 10.0  # and the step's odometry counts
+    assert odo.update(_status(1040, 1000, uptime_ms=5))  # a real restart still is one
+    assert not board_restarted(2**32 - 30, 20) and board_restarted(10**6, 200)
+    assert not board_restarted(100, 200)
 
 
 def test_commands_retry_then_become_overdue() -> None:

@@ -31,6 +31,7 @@ class FakeDevice:
         self.hang = threading.Event()
         self.unhang = threading.Event()
         self.last_props: dict[int, float] = {}
+        self.raise_once: Exception | None = None
 
     def capture(self, device):
         return FakeCapture(self)
@@ -55,6 +56,9 @@ class FakeCapture:
         if self.dev.hang.is_set():
             self.dev.unhang.wait(5.0)
         time.sleep(0.005)
+        if self.dev.raise_once is not None:
+            exc, self.dev.raise_once = self.dev.raise_once, None
+            raise exc
         if not (self.opened and self.dev.present):
             return False, None
         self.count += 1
@@ -122,6 +126,35 @@ def test_the_camera_vanishing_and_coming_back(device_path, wait_for) -> None:
         assert wait_for(lambda: camera.fault is None and camera.latest() is not None)
         assert camera.latest().seq > seq_before
         assert camera.reconnects == 1
+
+
+def test_a_driver_error_in_a_read_is_a_fault_and_the_camera_comes_back(device_path,
+                                                                      wait_for) -> None:
+    dev = FakeDevice()
+    with _camera(device_path, dev) as camera:
+        assert wait_for(lambda: camera.latest() is not None)
+        dev.raise_once = cv2.error("driver hiccup")
+        assert wait_for(lambda: camera.reconnects == 1)  # the thread lived on, and reopened
+        assert wait_for(lambda: camera.fault is None and camera.latest() is not None)
+        assert dev.releases >= 1
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
+def test_a_capture_thread_that_died_is_a_fault(device_path, wait_for) -> None:
+    dev = FakeDevice()
+    with _camera(device_path, dev) as camera:
+        assert wait_for(lambda: camera.latest() is not None)
+        thread = camera._thread
+        assert thread is not None
+
+        def broken_lost(reason: str) -> None:  # a bug past every guard in the loop
+            raise RuntimeError(reason)
+
+        camera._lost = broken_lost  # type: ignore[method-assign]
+        dev.raise_once = ValueError("boom")
+        assert wait_for(lambda: not thread.is_alive())
+        assert camera.fault == (f"camera {device_path}: the capture thread stopped "
+                                "(restart robotd)")
 
 
 def test_a_read_that_hangs_shows_as_a_stale_camera(device_path, wait_for) -> None:

@@ -137,6 +137,36 @@ def test_mass_is_conserved_through_every_step() -> None:
         assert beliefs.p.min() >= 0.0
 
 
+@pytest.mark.parametrize("bad", [
+    Measurement(math.nan, 1.0, 0.9), Measurement(10.0, math.inf, 0.9),
+    Measurement(10.0, 1.0, math.nan)])
+def test_a_garbage_measurement_says_nothing_and_poisons_nothing(bad: Measurement) -> None:
+    beliefs = PolarBeliefs(FilterConfig(), 2)
+    good = Measurement(-20.0, 1.0, 0.9)
+    view = {"fov_centre_deg": 0.0, "hfov_deg": 60.0, "nearest_visible_m": 0.3}
+    for _ in range(5):
+        beliefs.update([good, good], **view)
+    before = beliefs.p.copy()
+    beliefs.update([bad, good], **view)
+    assert np.isfinite(beliefs.p).all()
+    # The garbage row only had the frame's process noise and mixing (no new information).
+    assert beliefs.readouts()[0].bearing_deg == pytest.approx(-20.0, abs=1.0)
+    assert np.abs(beliefs.p[0] - before[0]).max() < 0.05 * before[0].max()
+    for _ in range(3):
+        beliefs.update([good, good], **view)
+    assert beliefs.readouts()[0].bearing_deg == pytest.approx(-20.0, abs=1.0)
+
+
+def test_a_non_finite_belief_starts_afresh_instead_of_staying_nan() -> None:
+    beliefs = PolarBeliefs(FilterConfig(), 2)
+    beliefs.p[0, :] = math.nan  # however it got there
+    good = Measurement(30.0, 1.0, 0.9)
+    for _ in range(5):
+        beliefs.update([good, good], fov_centre_deg=0.0, hfov_deg=60.0, nearest_visible_m=0.3)
+    assert np.isfinite(beliefs.p).all() and np.allclose(beliefs.p.sum(axis=1), 1.0)
+    assert beliefs.readouts()[0].bearing_deg == pytest.approx(30.0, abs=1.0)
+
+
 def test_bad_odometry_is_refused() -> None:
     with pytest.raises(ValueError, match="finite"):
         sensors().predict(math.nan, 0.0, 0.0)
