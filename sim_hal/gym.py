@@ -125,15 +125,33 @@ class PBIGEnv(gymnasium.Env[Observation, np.int64]):
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[Observation, dict[str, Any]]:
-        """Start an episode; the seed re-seeds the world's one ``np_random``."""
-        super().reset(seed=seed)
-        world_options = dict(options or {})
-        world_options.setdefault("start", self._world_params.start)
-        if self._world is None:
-            # The world draws from the env's generator, so that there is one np_random.
-            self._world = World(self._world_params, seed=0)
-        self._world.np_random = self.np_random
-        self._world.reset(options=world_options)
+        """Start an episode; the seed re-seeds the world's one ``np_random``.
+
+        A refused reset (bad ``options``) changes nothing: not the episode, not the generator
+        (its seed does not take effect), and before a first good reset there is still no
+        episode to step.
+        """
+        # Gymnasium keeps the generator (and, in newer releases, its seed) in these.
+        saved = {name: getattr(self, name) for name in ("_np_random", "_np_random_seed")
+                 if hasattr(self, name)}
+        world = self._world
+        world_rng = world.np_random if world is not None else None
+        try:
+            super().reset(seed=seed)
+            world_options = dict(options or {})
+            world_options.setdefault("start", self._world_params.start)
+            if self._world is None:
+                # The world draws from the env's generator, so that there is one np_random.
+                self._world = World(self._world_params, seed=0)
+            self._world.np_random = self.np_random
+            self._world.reset(options=world_options)
+        except BaseException:
+            for name, value in saved.items():
+                setattr(self, name, value)
+            self._world = world
+            if world is not None and world_rng is not None:
+                world.np_random = world_rng
+            raise
         self._world.set_head_target(0.0, self._world_params.default_tilt_deg)
         self._terminated = False
         return self._observe(), self._info()

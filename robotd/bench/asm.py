@@ -49,7 +49,7 @@ def record_observations(sim_s: float, seed: int = 1) -> list[Observation]:
     config = _config("designed")
     brain = AsmBrain(config, mode="run", seed=seed)
     observations: list[Observation] = []
-    with SimRunner(config, brain, hal_url=scenario.url(seed)) as runner:
+    with SimRunner(config, brain, hal_url=scenario.url(config, seed)) as runner:
         assert runner.pipeline is not None and runner.hal.arena is not None
         runner.hal.arena.reset(options=scenario.options())
         runner.pipeline.reset_episode()

@@ -28,6 +28,7 @@ from robotd.errors import UsageError
 from robotd.experiments.episodes import EpisodeResult, SimRunner
 from robotd.experiments.progress import Progress
 from robotd.experiments.seeds import run_seeds
+from robotd.experiments.simurl import experiment_url
 from robotd.plotpath import check_output_file, check_plot_path
 
 TRIAL_TIMEOUT_S = 300.0  # a learning trial's time limit (simulated)
@@ -54,7 +55,7 @@ def _load_tables(path: str, brain: AsmBrain) -> None:
 
 def run_seed(config: Config, *, learner: str, trials: int, starts: int, seed: int,
              tables: str | None = None, learn: bool = True, save_tables: str | None = None,
-             hal_params: str = "") -> dict[str, Any]:
+             ) -> dict[str, Any]:
     """One robot, from scratch (or from ``tables``), through the trials and the evaluation."""
     config = _experiment_config(config, learner)
     config = with_overrides(config, run={"seed": seed})
@@ -62,7 +63,7 @@ def run_seed(config: Config, *, learner: str, trials: int, starts: int, seed: in
                      seed=seed)
     if tables is not None:
         _load_tables(tables, brain)
-    url = f"sim://pbig?seed={seed}&battery=1.0&drain=0.01{hal_params}"
+    url = experiment_url(config, seed=seed, battery=1.0, drain=0.01)
     trial_results: list[EpisodeResult] = []
     eval_results: list[EpisodeResult] = []
     with SimRunner(config, brain, hal_url=url) as runner:

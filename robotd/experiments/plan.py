@@ -39,6 +39,7 @@ from robotd.errors import HalError, UsageError
 from robotd.experiments.episodes import SimRunner
 from robotd.experiments.progress import Progress
 from robotd.experiments.seeds import run_seeds
+from robotd.experiments.simurl import experiment_url
 from robotd.hal.bundle import Outcome
 
 BATTERY_START = 0.4  # charge fraction at the start of every trial
@@ -61,9 +62,9 @@ class Scenario:
     box_pose: tuple[float, float, float] = BOX_POSE
     timeout_s: float = TRIAL_TIMEOUT_S
 
-    def url(self, seed: int) -> str:
-        """The simulator URL of a seed."""
-        return f"sim://pbig?seed={seed}&battery={self.battery}&drain={self.drain}"
+    def url(self, config: Config, seed: int) -> str:
+        """The simulator URL of a seed (the config's simulator parameters, and this protocol's)."""
+        return experiment_url(config, seed=seed, battery=self.battery, drain=self.drain)
 
     def options(self) -> dict[str, Any]:
         """The arena's reset options of a trial."""
@@ -207,7 +208,7 @@ def run_seed(config: Config, *, trials: int, seed: int,
     config = experiment_config(config, seed)
     brain = AsmBrain(config, mode="learn", seed=seed)
     before = brain.plan.trees_plain()
-    with SimRunner(config, brain, hal_url=scenario.url(seed)) as runner:
+    with SimRunner(config, brain, hal_url=scenario.url(config, seed)) as runner:
         results = [run_trial(runner, brain, trial, scenario) for trial in range(1, trials + 1)]
     return {"seed": seed, "scenario": scenario.as_dict(),
             "trials": [r.as_dict() for r in results],
@@ -230,7 +231,7 @@ def median_report(runs: list[dict[str, Any]]) -> dict[str, Any]:
                                           2),
             "explorations": statistics.median(r.get("explorations", 0) for r in rows),
             "dbms": statistics.median(r.get("dbms", 0) for r in rows),
-            "satisfied": all(r["satisfied"] for r in rows),
+            "satisfied": all(r["satisfied"] for r in rows),  # every seed's (not a median)
             "satisfied_rate": statistics.fmean(r["satisfied"] for r in rows),
             "duration_s": round(statistics.median(r["duration_s"] for r in rows), 1),
             "task_switches": statistics.median(r["task_switches"] for r in rows),
@@ -243,6 +244,9 @@ def median_report(runs: list[dict[str, Any]]) -> dict[str, Any]:
                           "explorations": [t.get("explorations", 0) for t in r["trials"]],
                           "satisfied": [t["satisfied"] for t in r["trials"]],
                           "outcomes": [t["outcome"] for t in r["trials"]],
+                          "dbms": [t.get("dbms", 0) for t in r["trials"]],
+                          "duration_s": [t["duration_s"] for t in r["trials"]],
+                          "task_switches": [t["task_switches"] for t in r["trials"]],
                           "plan_after": r["plan_after"]} for r in runs]}
 
 

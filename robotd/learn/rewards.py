@@ -3,9 +3,10 @@
 SPQL's shortest-path pass backs values up through the LTM's transition frequencies; for that it
 needs the reward a transition gives, which it models, like the paper's goal ``g = s'``, as the
 mean reward of *entering* a state, and whether a state ends an episode (terminal: nothing
-follows it, its value is 0).  Per state this is two numbers, kept for every state entered but
-stored (:meth:`EntryRewards.export`) only where the mean is not 0: usually a handful of goal
-states.  Undo journal as in :mod:`robotd.learn.table`.
+follows it, its value is 0).  Per state this is two numbers, kept and stored
+(:meth:`EntryRewards.export`) for every state entered: the count matters where the mean is 0
+too (a state entered 100 times without a reward must not take its first reward at full
+weight after a restart).  Undo journal as in :mod:`robotd.learn.table`.
 """
 
 from __future__ import annotations
@@ -75,12 +76,12 @@ class EntryRewards:
     # --- plain data ---------------------------------------------------------------------------
 
     def export(self) -> tuple[list[list[object]], list[object]]:
-        """``([[s, mean reward, entries], ...] where the mean is not 0, [terminal s, ...])``."""
+        """``([[s, mean reward, entries], ...] for every state entered, [terminal s, ...])``."""
         journal = self._journal or {}
         rewards: list[list[object]] = []
         for state, live in self._entered.items():
             entry = journal.get(state, live)
-            if entry is not None and entry[0] != 0:
+            if entry is not None:
                 rewards.append([encode_state(state), entry[0] / entry[1], entry[1]])
         added = set(self._terminal_added)
         terminals: list[object] = [encode_state(state) for state in self._terminal

@@ -53,6 +53,24 @@ def test_restored_spql_keeps_learning_the_same_way():
         assert q == pytest.approx(q2, abs=1e-2)
 
 
+def test_a_state_entered_often_without_reward_keeps_its_count_across_a_restore():
+    warm = [(0, 0, 0.0, 1, False), (1, 0, 0.0, 2, False), (2, 0, 0.0, 3, False),
+            (3, 1, 0.0, 2, False)] * 50
+    later = [(2, 0, 1.0, 3, False), (3, 0, 0.0, 4, False), (4, 0, 1.0, 5, True)]
+    agent = SPQL(n_actions=2)
+    for step in warm:
+        agent.update(*step)
+    twin = SPQL(n_actions=2)
+    twin.load_state_dict(_through_msgpack(agent.state_dict()))
+    for learner in (agent, twin):
+        for step in later:
+            learner.update(*step)
+    # State 3 was entered 50 times without a reward: one reward is 1/51 of its mean.
+    assert agent.rewards.mean(3) == pytest.approx(1 / 51)
+    assert twin.rewards.mean(3) == agent.rewards.mean(3)
+    assert twin.q_values(0) == pytest.approx(agent.q_values(0), abs=1e-9)
+
+
 def test_state_dict_is_plain_data_only():
     agent = SPQL(n_actions=2)
     random_steps(agent, 100, seed=1, tuple_states=True)

@@ -145,3 +145,28 @@ def test_bad_actions_and_steps_before_reset_are_refused() -> None:
     with pytest.raises(ValueError, match="action True"):  # a bool is not an action index
         env.step(True)  # type: ignore[arg-type]
     env.close()
+
+
+def test_a_refused_reset_changes_nothing() -> None:
+    env = pbig.PBIGEnv(obs="state")
+    with pytest.raises(ValueError):
+        env.reset(seed=0, options={"bogus": 1})
+    with pytest.raises(gymnasium.error.ResetNeeded):  # a refused first reset starts nothing
+        env.step(0)
+    first, _ = env.reset(seed=0)
+    twin = pbig.PBIGEnv(obs="state")
+    assert np.array_equal(first, twin.reset(seed=0)[0])
+    # A refused reset in the middle leaves the episode, and the generator, as they were:
+    # its seed does not take effect.
+    env.step(1)
+    twin.step(1)
+    with pytest.raises(ValueError):
+        env.reset(seed=7, options={"bogus": 1})
+    a, *_ = env.step(2)
+    b, *_ = twin.step(2)
+    assert np.array_equal(a, b)
+    c, _ = env.reset()
+    d, _ = twin.reset()
+    assert np.array_equal(c, d)
+    env.close()
+    twin.close()
