@@ -172,7 +172,10 @@ class ControlServer:
         assert self._context is not None
         sock: zmq.Socket[bytes] = self._context.socket(zmq.ROUTER)
         sock.setsockopt(zmq.LINGER, 0)
-        sock.setsockopt(zmq.SNDHWM, 100)
+        # Replies waiting for one client: a REQ client has one outstanding; a DEALER that
+        # asks for exports and never reads would otherwise make the daemon hold 100 of them
+        # (50 MB at 10k LTM edges).  Past it the ROUTER drops that client's replies.
+        sock.setsockopt(zmq.SNDHWM, 16)
         sock.setsockopt(zmq.RCVHWM, 100)
         # Over this ZeroMQ drops the connection before buffering the message: a client
         # cannot make the daemon hold a gigabyte.  Up to it, an over-long request still

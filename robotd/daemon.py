@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import gc
 import json
 import logging
 import os
@@ -140,6 +141,10 @@ class Daemon:
         self.autosaver = Autosaver.from_config(self.store, cfg.persist, clock=self.clock,
                                                on_event=self._table_event)
         self._write_endpoints(state_dir)
+        # What is alive now (modules, the loaded tables: ~80k objects) lives as long as the
+        # daemon: out of the cyclic collector's way, a full collection in the tick is ~10x
+        # shorter.  (Reference counting still frees what is dropped, e.g. replaced tables.)
+        gc.freeze()
         self._episode_start_s = self.clock.monotonic()
         self._ready = True
         self.notifier.ready(self._status_line())
@@ -189,15 +194,18 @@ class Daemon:
             return
         self._closed = True
         self.notifier.stopping()
-        if self.hal is not None:
-            self.hal.close()  # stops the wheels first
+        self._stop_wheels()  # first, whatever comes next fails or takes
         if self.brain is not None and self.autosaver is not None:
             self.brain.commit_episode()
             if self.brain.changes() != self._saved_changes:
                 self.autosaver.mark_dirty()
+            if self.autosaver.dirty:  # the last save runs while the devices close
+                self.autosaver.save_now(self._snapshot, reason="close")
+        if self.hal is not None:
+            # A camera blocked in its driver (unplugged) can take its 2 s to let go.
+            self.hal.close()
         if self.autosaver is not None:
-            if not self.autosaver.close(self._snapshot if self.brain else None,
-                                        timeout_s=SHUTDOWN_SAVE_TIMEOUT_S):
+            if not self.autosaver.close(timeout_s=SHUTDOWN_SAVE_TIMEOUT_S):
                 self.tables_lost = True
                 log.error("the last save did not finish within %.1f s",
                           SHUTDOWN_SAVE_TIMEOUT_S)

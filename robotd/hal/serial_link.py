@@ -340,16 +340,18 @@ class SerialLink:
 
     def _on_status(self, status: p.Status, now: float) -> None:
         self._last_status_s = now
-        with self._lock:
-            if self._odometry.update(status):
+        with self._lock:  # no logging under the lock the tick takes (a stalled journal)
+            restarted = self._odometry.update(status)
+            if restarted:
                 self.stats.board_resets += 1
-                log.warning("the motor board restarted (uptime went back)")
             odo = self._odometry
             self._snapshot = BoardSnapshot(self._handshaken, status, self._clock.monotonic(),
                                            odo.left_mm, odo.right_mm, self._snapshot.pong)
             recovered = self._handshaken and self._fault is not None
             if recovered:
                 self._fault = None
+        if restarted:
+            log.warning("the motor board restarted (uptime went back)")
         if recovered:
             log.info("serial: link to %s is up", self.port_url)
         self._first_status.set()

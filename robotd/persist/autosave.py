@@ -246,6 +246,7 @@ class Autosaver:
     def _write(self, snapshot: TableSet, futures: list[Future[SaveResult]]) -> None:
         result: SaveResult | None = None
         error: BaseException | None = None
+        delay_s = 0.0
         try:
             result = self.store.save(snapshot, notify=False)
         except Exception as exc:  # a save failure must never kill the writer thread
@@ -277,10 +278,11 @@ class Autosaver:
                                                  f"retrying in {delay_s:.0f} s at the soonest",
                                       "error": str(error), "retry_in_s": delay_s,
                                       "failures": self._failures}))
-                log.error("saving the tables failed (%s); retrying in %.0f s at the soonest",
-                          error, delay_s)
             self._busy = False
             self._cond.notify_all()
+        if error is not None:  # logged outside the lock the tick takes (a stalled journal)
+            log.error("saving the tables failed (%s); retrying in %.0f s at the soonest",
+                      error, delay_s)
         for future in futures:
             if result is not None:
                 future.set_result(result)

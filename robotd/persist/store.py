@@ -30,7 +30,7 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from robotd.errors import TableError
 from robotd.persist.errors import (
@@ -52,6 +52,7 @@ from robotd.persist.migrations import MIGRATIONS, Migrations
 from robotd.persist.signature import check_signature
 
 log = logging.getLogger("robotd.persist")
+_Checked = TypeVar("_Checked")
 
 EventFn = Callable[[str, dict[str, Any]], None]
 """``on_event(kind, detail)``: kinds are ``tables_corrupt``, ``tables_backup_used``,
@@ -252,22 +253,33 @@ class TableStore:
         current one being damaged).  A save renames whole files into place, so a file
         opened at any moment is one complete generation.
         """
+        return self._newest_intact(lambda data, source: decode(data, source, self._migrations))
+
+    def read_bytes(self) -> bytes:
+        """The bytes of the newest intact file (for the control command ``export``, on the tick).
+
+        Intact by its checksums (header, meta data, body: ~1 ms for 500 KB) rather than by a
+        whole decode (~20-30 ms for 10k LTM edges here, 10x that on the robot): a file that
+        passes them is the very bytes a save (or the start, which decoded it) wrote; whoever
+        imports them decodes them in full.
+        """
+        return self._newest_intact(
+            lambda data, source: read_header(data, source, self._migrations))[1]
+
+    def _newest_intact(self, check: Callable[[bytes, str], _Checked]
+                       ) -> tuple[_Checked, bytes, bool]:
         problems: list[str] = []
         for path in (self.main_path, self.prev_path):
             if not path.exists():
                 continue
             try:
                 data = read_bytes(path)
-                return decode(data, str(path), self._migrations), data, path == self.prev_path
+                return check(data, str(path)), data, path == self.prev_path
             except CorruptTableError as exc:
                 problems.append(str(exc))
         if problems:
             raise CorruptTableError("; ".join(problems))
         raise TableError(f"{self.state_dir}: no tables file ({TABLES_NAME}) to export")
-
-    def read_bytes(self) -> bytes:
-        """The bytes of the newest intact file (for the control command ``export``)."""
-        return self.read_current()[1]
 
     def _remove_stale_temps(self) -> None:
         # Left by a save that was killed before its rename: never a published generation.

@@ -197,3 +197,28 @@ def test_ticks_failing_in_a_row_end_the_run_with_exit_1(tmp_path: Path) -> None:
         assert daemon.tick_errors == MAX_FAILED_TICKS
     finally:
         daemon.close()
+
+
+def test_the_last_save_runs_while_the_devices_close(tmp_path: Path) -> None:
+    daemon = _daemon(tmp_path)
+    daemon.setup()
+    assert daemon.hal is not None and daemon.store is not None and daemon.autosaver is not None
+    _tick(daemon, 3)
+    daemon.autosaver.mark_dirty()
+    real_close, real_save = daemon.hal.close, daemon.store.save
+
+    def slow_close() -> None:  # a camera blocked in its driver
+        time.sleep(0.8)
+        real_close()
+
+    def slow_save(*args: Any, **kwargs: Any) -> Any:  # a slow card
+        time.sleep(0.8)
+        return real_save(*args, **kwargs)
+
+    daemon.hal.close = slow_close  # type: ignore[method-assign]
+    daemon.store.save = slow_save  # type: ignore[method-assign]
+    started = time.monotonic()
+    daemon.close()
+    took_s = time.monotonic() - started
+    assert not daemon.tables_lost and (tmp_path / "state" / "tables.rbt").exists()
+    assert took_s < 1.4, took_s  # one after the other would be 1.6 s and more

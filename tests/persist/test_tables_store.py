@@ -363,3 +363,25 @@ def test_a_fifo_or_a_device_is_refused_at_once_by_the_reader(tmp_path: Path) -> 
         read_file(fifo)  # returns at once: opened without blocking
     with pytest.raises(TableError, match="is a device, not a tables file"):
         read_file("/dev/zero")  # not 256 MiB of zeros first
+
+
+def test_the_bytes_for_export_are_checked_by_their_checksums_not_decoded(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import robotd.persist.store as store_module
+
+    store = TableStore(tmp_path)
+    store.save(make_tables(1))
+    store.save(make_tables(2))
+    good = store.read_bytes()
+    assert good == (tmp_path / "tables.rbt").read_bytes()
+
+    def no_decode(*args: object, **kwargs: object) -> None:
+        raise AssertionError("export decoded the file (20-30 ms on the tick)")
+
+    monkeypatch.setattr(store_module, "decode", no_decode)
+    assert store.read_bytes() == good
+    # A damaged current file is still refused by its checksum: the backup goes out.
+    data = bytearray(good)
+    data[-5] ^= 0xFF
+    (tmp_path / "tables.rbt").write_bytes(bytes(data))
+    assert store.read_bytes() == (tmp_path / "tables.rbt.prev").read_bytes()
