@@ -34,6 +34,7 @@ from robotd.fault_reports import FaultReporter
 from robotd.hal.base import PowerStatus
 from robotd.hal.bundle import Hal, Outcome
 from robotd.hal.registry import create_hal, hal_settings
+from robotd.logs import dropped_records
 from robotd.sdnotify import Notifier
 from robotd.tickstats import TickStats
 
@@ -460,6 +461,7 @@ class Daemon:
             "target_hz": self.config.tick.rate_hz,
             "overruns": self.stats.overruns,
             "tick_errors": self.tick_errors,
+            "log_dropped": dropped_records(),
             "tick_ms_p50": round(summary["p50"], 4),
             "tick_ms_p99": round(summary["p99"], 4),
             "cpu_pct": round(self._cpu.percent(), 2),

@@ -57,6 +57,7 @@ class HealthFields(TypedDict):
     target_hz: float  # the configured tick rate
     overruns: int  # ticks (since start) that took longer than one period
     tick_errors: int  # ticks (since start) that raised: logged, ridden out, wheels stopped
+    log_dropped: int  # log records dropped because the log writer fell behind (0 normally)
     tick_ms_p50: float  # tick duration, median over the recent window
     tick_ms_p99: float
     cpu_pct: float  # process CPU over the last interval, percent of one core
@@ -278,6 +279,7 @@ def example_fields(topic: str) -> dict[str, Any]:
     if topic == "health":
         health: HealthFields = {
             "tick": 1234, "rate_hz": 9.98, "target_hz": 10.0, "overruns": 2, "tick_errors": 0,
+            "log_dropped": 0,
             "tick_ms_p50": 6.1, "tick_ms_p99": 14.8, "cpu_pct": 31.5, "rss_kb": 145612,
             "faults": {"camera": "no frame for 1.2 s, reconnecting"}, "mode": "learn",
             "paused": False, "battery_v": 7.82, "episode": 17, "uptime_s": 123.4,
