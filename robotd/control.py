@@ -38,7 +38,7 @@ from robotd.curve import (
     server_key_pair,
 )
 from robotd.errors import RobotdError
-from robotd.zmq_util import bind_socket, check_endpoint, is_loopback
+from robotd.zmq_util import HANDSHAKE_IVL_MS, bind_socket, check_endpoint, is_loopback
 
 if TYPE_CHECKING:  # annotations only: the config module is not light
     from robotd.config import ControlConfig
@@ -172,10 +172,11 @@ class ControlServer:
         assert self._context is not None
         sock: zmq.Socket[bytes] = self._context.socket(zmq.ROUTER)
         sock.setsockopt(zmq.LINGER, 0)
+        sock.setsockopt(zmq.HANDSHAKE_IVL, HANDSHAKE_IVL_MS)
         # Replies waiting for one client: a REQ client has one outstanding; a DEALER that
-        # asks for exports and never reads would otherwise make the daemon hold 100 of them
-        # (50 MB at 10k LTM edges).  Past it the ROUTER drops that client's replies.
-        sock.setsockopt(zmq.SNDHWM, 16)
+        # asks for exports and never reads must not make the daemon hold a hundred copies
+        # of the tables (50 MB at 10k LTM edges).  Past it the ROUTER drops its replies.
+        sock.setsockopt(zmq.SNDHWM, 4)
         sock.setsockopt(zmq.RCVHWM, 100)
         # Over this ZeroMQ drops the connection before buffering the message: a client
         # cannot make the daemon hold a gigabyte.  Up to it, an over-long request still

@@ -286,6 +286,18 @@ class Daemon:
         return {"ok": True, "mode": mode}
 
     def _control_save(self) -> dict[str, Any]:
+        if self.store is None or self.autosaver is None or self.brain is None:
+            return {"ok": False, "error": "the daemon is still starting"}
+        now_s = self.clock.monotonic()
+        if (self.store.generation > 0 and self.autosaver.idle and not self.autosaver.dirty
+                and self.autosaver.failures == 0
+                and self.brain.changes() == self._saved_changes):
+            # Already on disk: another generation would only wear the card.
+            return {"ok": True, "saving": False, "generation": self.store.generation}
+        retry_in_s = self.autosaver.retry_in_s(now_s)
+        if retry_in_s > 0:
+            return {"ok": False, "error": f"the last save failed; the next try is in "
+                                          f"{retry_in_s:.0f} s (event tables_save_failed)"}
         # The save runs on the writer thread; its completion is an `event` (tables_saved).
         self._start_save("control")
         return {"ok": True, "saving": True}
@@ -364,6 +376,10 @@ class Daemon:
 
     def _start_save(self, reason: str) -> None:
         if self.autosaver is None or self.brain is None:
+            return
+        if self.autosaver.retry_in_s(self.clock.monotonic()) > 0:
+            # A failing disk is left alone until its retry: the changes stay to save.
+            self.autosaver.mark_dirty()
             return
         self._saved_changes = self.brain.changes()
         self._saves.append((reason, self.autosaver.save_now(self._snapshot, reason=reason)))

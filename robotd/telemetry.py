@@ -35,7 +35,7 @@ import zmq
 from robotd.errors import RobotdError
 from robotd.telemetry_pack import make_packer
 from robotd.telemetry_schema import LEVELS, SCHEMA_VERSION, TOPICS, TelemetryStats
-from robotd.zmq_util import bind_socket
+from robotd.zmq_util import HANDSHAKE_IVL_MS, bind_socket
 
 if TYPE_CHECKING:  # annotations only: ``robotd watch`` imports this module, and fast
     from robotd.clock import Clock
@@ -169,6 +169,7 @@ class TelemetryPublisher:
         sock = self._context.socket(zmq.PUB)
         sock.setsockopt(zmq.LINGER, 0)
         sock.setsockopt(zmq.SNDHWM, self.config.send_hwm)
+        sock.setsockopt(zmq.HANDSHAKE_IVL, HANDSHAKE_IVL_MS)
         try:
             self._endpoint = bind_socket(sock, self.config.endpoint, "telemetry socket")
         except RobotdError:

@@ -15,6 +15,10 @@ import zmq
 from robotd.errors import RobotdError
 
 SCHEMES = ("tcp", "ipc", "inproc")
+#: a peer that has not finished ZeroMQ's greeting (and CURVE's) by then is dropped: idle TCP
+#: connections otherwise hold a file descriptor each for ZeroMQ's default 30 s, and a local
+#: process opening a thousand of them would starve the daemon of descriptors
+HANDSHAKE_IVL_MS = 3000
 _MAX_PORT = 65535
 
 

@@ -116,6 +116,17 @@ class Autosaver:
         with self._cond:
             return self._first_change_s is not None
 
+    def retry_in_s(self, now_s: float) -> float:
+        """How long a failing disk is left alone before the next try (0: not failing)."""
+        with self._cond:
+            return max(0.0, self._retry_after_s - now_s) if self._failures else 0.0
+
+    @property
+    def idle(self) -> bool:
+        """No save is waiting or being written."""
+        with self._cond:
+            return self._pending is None and not self._busy
+
     def due_s(self) -> float | None:
         """When the next save is due (monotonic seconds), or ``None`` if nothing is unsaved."""
         with self._cond:
@@ -238,7 +249,19 @@ class Autosaver:
                 snapshot, futures = self._pending
                 self._pending = None
                 self._busy = True
-            self._write(snapshot, futures)
+            try:
+                self._write(snapshot, futures)
+            except Exception as exc:  # a bug in the bookkeeping: never a dead writer
+                log.exception("the tables writer failed")
+                now_s = self._clock.monotonic()
+                with self._cond:
+                    if self._first_change_s is None:  # the snapshot's changes: still unsaved
+                        self._first_change_s = self._last_change_s = now_s
+                    self._busy = False
+                    self._cond.notify_all()
+                for future in futures:
+                    if not future.done():
+                        future.set_exception(TableError(f"saving the tables failed: {exc}"))
             # Otherwise the locals keep the last snapshot (a second copy of every table)
             # alive while this thread waits for the next save, possibly for good.
             del snapshot, futures
@@ -265,9 +288,10 @@ class Autosaver:
                 self._failures += 1
                 # Backoff from the debounce, at most max_interval_s, never under a second
                 # (max_interval_s = 0, "save at once", must not retry a failing disk per tick).
+                # (The exponent is capped: 2.0 ** 1024 overflows, after ~17 h of failing.)
                 delay_s = max(RETRY_MIN_S, min(
                     self.max_interval_s,
-                    max(RETRY_MIN_S, self.debounce_s) * 2 ** (self._failures - 1)))
+                    max(RETRY_MIN_S, self.debounce_s) * 2.0 ** min(self._failures - 1, 30)))
                 self._retry_after_s = now_s + delay_s
                 # The snapshot's changes are still unsaved.
                 if self._first_change_s is None:

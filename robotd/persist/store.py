@@ -325,7 +325,8 @@ class TableStore:
             os.replace(tmp, self.main_path)
             fsync_dir(self.state_dir)
         except OSError as exc:
-            tmp.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):  # read-only: the clean-up fails as the save did
+                tmp.unlink(missing_ok=True)
             with contextlib.suppress(OSError):
                 prev_tmp.unlink(missing_ok=True)
             failed = exc.filename if isinstance(exc.filename, str) else self.main_path

@@ -222,3 +222,39 @@ def test_the_last_save_runs_while_the_devices_close(tmp_path: Path) -> None:
     took_s = time.monotonic() - started
     assert not daemon.tables_lost and (tmp_path / "state" / "tables.rbt").exists()
     assert took_s < 1.4, took_s  # one after the other would be 1.6 s and more
+
+
+def test_save_requests_write_only_what_is_new_and_leave_a_failing_disk_alone(
+        tmp_path: Path, monkeypatch) -> None:
+    from robotd.errors import TableError
+
+    daemon = _daemon(tmp_path, max_ticks=20)
+    daemon.setup()
+    try:
+        assert daemon.store is not None and daemon.autosaver is not None
+        daemon.run()  # learned something: the first save writes a generation
+        first = daemon._control_save()
+        assert first == {"ok": True, "saving": True}
+        assert daemon.autosaver.flush(5)
+        generation = daemon.store.generation
+        assert generation >= 1
+        daemon._report_saves()
+        # Nothing learned since: no new file, whatever a client asks.
+        for _ in range(5):
+            assert daemon._control_save() == {"ok": True, "saving": False,
+                                              "generation": generation}
+        assert daemon.store.generation == generation
+
+        def disk_full(*args: object, **kwargs: object) -> None:
+            raise TableError("tables.rbt: cannot save the tables: No space left on device")
+
+        monkeypatch.setattr(daemon.store, "save", disk_full)
+        daemon.autosaver.mark_dirty()
+        assert daemon._control_save()["saving"] is True
+        assert daemon.autosaver.flush(5) and daemon.autosaver.failures == 1
+        refused = daemon._control_save()  # within the retry delay: left alone
+        assert refused["ok"] is False and "next try is in" in refused["error"]
+        assert daemon.autosaver.failures == 1
+    finally:
+        monkeypatch.undo()
+        daemon.close()

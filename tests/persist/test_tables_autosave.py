@@ -297,3 +297,39 @@ def test_the_writer_keeps_no_snapshot_once_it_is_written(clock: SimClock) -> Non
 def test_invalid_timing_is_refused(clock: SimClock) -> None:
     with pytest.raises(ValueError):
         Autosaver(FakeStore(), debounce_s=10.0, max_interval_s=5.0, clock=clock)
+
+
+def test_days_of_failing_saves_never_stop_the_writer(clock: SimClock) -> None:
+    store = FakeStore()
+    store.fail_with = TableError("tables.rbt: cannot save the tables: Read-only file system")
+    with _saver(store, clock, debounce_s=2.0, max_interval_s=60.0) as saver:
+        for _ in range(1100):  # 2 ** 1024 overflowed a float at the 1025th
+            saver.mark_dirty()
+            with pytest.raises(TableError):
+                saver.save_now(snap("x")).result(5)
+        assert saver.failures == 1100 and _writer_threads()
+        store.fail_with = None
+        saver.save_now(snap("ok")).result(5)
+        assert store.saved == ["ok"] and saver.failures == 0
+
+
+def test_a_bug_in_the_writers_bookkeeping_fails_the_save_not_the_writer(
+        clock: SimClock, monkeypatch: pytest.MonkeyPatch) -> None:
+    store = FakeStore()
+    with _saver(store, clock) as saver:
+        real = saver._write
+        calls = []
+
+        def broken_once(snapshot: TableSet, futures: list[Future[SaveResult]]) -> None:
+            calls.append(1)
+            if len(calls) == 1:
+                raise RuntimeError("a bug")
+            real(snapshot, futures)
+
+        monkeypatch.setattr(saver, "_write", broken_once)
+        saver.mark_dirty()
+        with pytest.raises(TableError, match="a bug"):
+            saver.save_now(snap("a")).result(5)
+        assert saver.flush(5) and saver.dirty  # the changes are still to save
+        saver.save_now(snap("b")).result(5)
+        assert store.saved == ["b"]

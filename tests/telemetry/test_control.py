@@ -421,3 +421,30 @@ def test_the_loop_keeps_ticking_and_publishing_while_fuzzed(tmp_path, publisher,
         serving.stop()
         server.close()
         sub.close()
+
+
+def test_an_idle_tcp_connection_is_dropped_after_the_handshake_interval(tmp_path) -> None:
+    from robotd.zmq_util import HANDSHAKE_IVL_MS
+
+    server = _server(tmp_path)
+    server.open()
+    try:
+        host, port = server.endpoint.removeprefix("tcp://").rsplit(":", 1)
+        idle = socket.create_connection((host, int(port)), timeout=10)
+        idle.settimeout(0.05)
+        started = time.monotonic()
+        closed = False
+        while time.monotonic() - started < HANDSHAKE_IVL_MS / 1000 + 5:
+            server.poll()  # the daemon ticks on
+            try:
+                data = idle.recv(4096)  # ZeroMQ's greeting, then the end
+            except TimeoutError:
+                continue
+            if data == b"":
+                closed = True
+                break
+        assert closed, "an idle connection kept its descriptor (ZeroMQ's default: 30 s)"
+        assert time.monotonic() - started < HANDSHAKE_IVL_MS / 1000 + 4
+        idle.close()
+    finally:
+        server.close()
