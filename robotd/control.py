@@ -20,7 +20,9 @@ keys, no start.
 from __future__ import annotations
 
 import logging
+import math
 import os
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +57,9 @@ MAX_REQUESTS_PER_POLL = 4
 RESERVED_REPLY_KEYS = frozenset(("ok", "error", "cmd", "id"))
 _MAX_ID_CHARS = 64
 _LOGGED_COMMANDS = frozenset(("pause", "resume", "mode", "save", "export"))  # they change things
+#: each of them is logged at info at most once per this many seconds (a client in a loop
+#: would write a line per request); the repeats in between are counted into the next line
+_LOG_INTERVAL_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -108,6 +113,7 @@ class ControlServer:
         self._params: dict[str, dict[str, Param]] = {k: dict(v)
                                                      for k, v in BUILTIN_COMMANDS.items()}
         self._handlers: dict[str, Handler] = {"help": self._help}
+        self._logged: dict[str, tuple[float, int]] = {}  # cmd -> (last info line, repeats)
         if telemetry is not None:
             self._handlers["snapshot"] = self._snapshot
         self._sock: zmq.Socket[bytes] | None = None
@@ -328,9 +334,7 @@ class ControlServer:
         if handler is None:
             return _error(f"{cmd!r} is not available on this robot", **extra)
         fields = {name: request[name] for name in spec if name in request}
-        log.log(logging.INFO if cmd in _LOGGED_COMMANDS else logging.DEBUG,
-                "control: %s%s%s", cmd, f" {fields}" if fields else "",
-                f" (from {user})" if user else "")
+        self._log_request(cmd, fields, user)
         try:
             result = handler(fields)
         except RobotdError as exc:
@@ -345,6 +349,22 @@ class ControlServer:
             reply.update((k, v) for k, v in result.items() if k not in RESERVED_REPLY_KEYS)
         reply.update(extra)
         return reply
+
+    def _log_request(self, cmd: str, fields: dict[str, Any], user: str | None) -> None:
+        level, repeats = logging.DEBUG, 0
+        if cmd in _LOGGED_COMMANDS:
+            now_s = time.monotonic()
+            last_s, repeats = self._logged.get(cmd, (-math.inf, 0))
+            if now_s - last_s >= _LOG_INTERVAL_S:
+                level = logging.INFO
+                self._logged[cmd] = (now_s, 0)
+            else:
+                self._logged[cmd] = (last_s, repeats + 1)
+                repeats = 0
+        if log.isEnabledFor(level):
+            log.log(level, "control: %s%s%s%s", cmd, f" {fields}" if fields else "",
+                    f" (from {user})" if user else "",
+                    f" (and {repeats} more in the last {_LOG_INTERVAL_S:g} s)" if repeats else "")
 
     def _help(self, fields: dict[str, Any]) -> dict[str, Any]:
         return {"commands": sorted(self._handlers)}

@@ -448,3 +448,15 @@ def test_an_idle_tcp_connection_is_dropped_after_the_handshake_interval(tmp_path
         idle.close()
     finally:
         server.close()
+
+
+def test_a_client_in_a_loop_writes_one_info_line_per_command_per_interval(served, caplog):
+    server, _, _ = served
+    with caplog.at_level(logging.INFO, logger="robotd.control"), \
+            ControlClient(server.endpoint, timeout_s=5) as client:
+        for _ in range(30):
+            client.call("pause")
+            client.call("resume")
+    lines = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO
+             and r.getMessage().startswith("control: ")]
+    assert lines == ["control: pause", "control: resume"]
