@@ -21,7 +21,7 @@ import heapq
 import math
 from collections.abc import Iterable
 
-from robotd.learn.codec import State, decode_state, encode_state
+from robotd.learn.codec import Plain, State, decode_state, encode_state
 from robotd.learn.errors import LearnError
 
 Key = tuple[State, int]
@@ -279,6 +279,7 @@ class LTM:
         """``[[s, a, s', reliability, count], ...]`` as committed (an open episode left out)."""
         journal = self._journal or {}
         rows: list[list[object]] = []
+        encoded: dict[State, Plain] = {}  # a state is the successor of many edges
         keys = list(self._out)
         keys.extend(key for key, saved in journal.items()
                     if saved is not None and key not in self._out)  # evicted in the episode
@@ -292,7 +293,12 @@ class LTM:
                 successors, tries = self._out[key], self._tries[key]
             state = encode_state(key[0])
             for next_state, count in successors.items():
-                rows.append([state, key[1], encode_state(next_state), count / tries, count])
+                plain = encoded.get(next_state)
+                if plain is None:
+                    plain = encoded[next_state] = encode_state(next_state)
+                # A copy per row: rows share no list a caller could change for all of them.
+                rows.append([state, key[1], plain[:] if type(plain) is list else plain,
+                             count / tries, count])
         return rows
 
     @staticmethod
