@@ -41,14 +41,19 @@ def encode_state(state: State, _depth: int = 0) -> Plain:
         ) from None
 
 
-def decode_state(plain: object, _depth: int = 0) -> State:
-    """The state whose plain form is ``plain``: lists (and tuples) become tuples."""
+def decode_state(plain: object, where: str = "", _depth: int = 0) -> State:
+    """The state whose plain form is ``plain``: lists (and tuples) become tuples.
+
+    ``where`` (``"ltm[12]"``) starts the error message: which section and row of a table.
+    """
     if isinstance(plain, str | int):
         return plain
+    at = f"{where}: " if where else ""
     if isinstance(plain, list | tuple):
         if _depth >= _MAX_DEPTH:
-            raise LearnError(f"stored state nested deeper than {_MAX_DEPTH} levels")
-        return tuple(decode_state(part, _depth + 1) for part in plain)
+            raise LearnError(f"{at}stored state nested deeper than {_MAX_DEPTH} levels")
+        return tuple(decode_state(part, where, _depth + 1) for part in plain)
     raise LearnError(
-        f"stored state {plain!r} of type {type(plain).__name__} is not an int, str or list"
+        f"{at}stored state {plain!r:.80} of type {type(plain).__name__} is not an int, str "
+        "or list"
     )

@@ -123,7 +123,8 @@ class DynaQ(TabularLearner):
             reward = check_number(f"model[{i}] reward", reward, math.isfinite, "finite")
             if not isinstance(done, bool):
                 raise LearnError(f"model[{i}]: done {done!r} is not a bool")
-            model[(decode_state(state), action)] = (reward, decode_state(next_state), done)
+            model[(decode_state(state, f"model[{i}]"), action)] = (
+                reward, decode_state(next_state, f"model[{i}]"), done)
 
         def install() -> None:
             self._model = model

@@ -324,9 +324,9 @@ class LTM:
             if isinstance(reliability, bool) or not isinstance(reliability, int | float) \
                     or not 0 <= reliability <= 1:
                 raise LearnError(f"ltm[{i}]: reliability {reliability!r} must be in [0, 1]")
-            key = (decode_state(state), action)
+            key = (decode_state(state, f"ltm[{i}]"), action)
             successors, tries = parsed.get(key, ({}, 0))
-            target = decode_state(next_state)
+            target = decode_state(next_state, f"ltm[{i}]")
             if target in successors:
                 raise LearnError(f"ltm[{i}]: edge {row[:3]!r} appears twice")
             if count == 0:

@@ -102,6 +102,7 @@ class EntryRewards:
                                  f"got {row!r:.80}")
             mean = check_number(f"rewards[{i}] mean", row[1], math.isfinite, "finite")
             count = check_int(f"rewards[{i}] entries", row[2], 1)
-            parsed._entered[decode_state(row[0])] = (mean * count, count)
-        parsed._terminal = {decode_state(state) for state in terminals}
+            parsed._entered[decode_state(row[0], f"rewards[{i}]")] = (mean * count, count)
+        parsed._terminal = {decode_state(state, f"terminals[{i}]")
+                            for i, state in enumerate(terminals)}
         return parsed

@@ -248,7 +248,7 @@ class SPQL(TabularLearner):
         rows = data.get("goals", [])
         if not isinstance(rows, list):
             raise LearnError(f"goals: expected a list, got {type(rows).__name__}")
-        goals = dict.fromkeys(decode_state(goal) for goal in rows)
+        goals = dict.fromkeys(decode_state(goal, f"goals[{i}]") for i, goal in enumerate(rows))
 
         def install() -> None:
             self.ltm.replace(ltm)

@@ -136,7 +136,7 @@ class QTable:
         for i, row in enumerate(rows):
             if not (isinstance(row, list | tuple) and len(row) == 3):
                 raise LearnError(f"q[{i}]: expected [state, values, visits], got {row!r:.80}")
-            state = decode_state(row[0])
+            state = decode_state(row[0], f"q[{i}]")
             values, counts = row[1], row[2]
             if not (isinstance(values, list | tuple) and len(values) == n_actions):
                 raise LearnError(f"q[{i}]: expected {n_actions} values, got {values!r:.80}")
