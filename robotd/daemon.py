@@ -323,6 +323,9 @@ class Daemon:
         stats.begin_tick()
         now_s = self.clock.monotonic()
         sensed = self.pipeline.sense_and_decide(now_s, paused=self.paused)
+        # At once: the least delay from the picture to the wheels, and a pause or an episode's
+        # end below stops the wheels after this command, not before it (then undone by it).
+        self.pipeline.act(sensed.command)
         self._last_power = sensed.power
         self._episode_bookkeeping(now_s, sensed.outcome)
         self._maybe_autosave(now_s)
@@ -330,7 +333,6 @@ class Daemon:
         self._publish(now_s, sensed.detections)
         self.control.poll()
         stats.lap("telemetry")
-        self.pipeline.act(sensed.command)
         stats.end_tick()
         self.tick_count += 1
 

@@ -258,3 +258,33 @@ def test_save_requests_write_only_what_is_new_and_leave_a_failing_disk_alone(
     finally:
         monkeypatch.undo()
         daemon.close()
+
+
+def test_a_pause_stops_the_wheels_for_good_even_mid_tick(tmp_path: Path) -> None:
+    daemon = _daemon(tmp_path)
+    daemon.setup()
+    try:
+        assert daemon.hal is not None and daemon.control is not None
+        sent: list[tuple[float, float]] = []
+        drive = daemon.hal.drive
+        real_set = drive._set_wheel_speeds
+
+        def spy(left: float, right: float) -> None:
+            sent.append((left, right))
+            real_set(left, right)
+
+        drive._set_wheel_speeds = spy  # type: ignore[method-assign]
+        control = daemon.control
+        real_poll = control.poll
+
+        def pause_request() -> None:  # a `pause` arriving in this tick's control poll
+            daemon._set_paused(True)
+            control.poll = real_poll  # type: ignore[method-assign]
+
+        _tick(daemon, 20)
+        assert any(s != (0.0, 0.0) for s in sent)  # it was driving
+        control.poll = pause_request  # type: ignore[method-assign]
+        _tick(daemon, 10)
+        assert sent[-1] == (0.0, 0.0)  # the stop was the last word, not the tick's command
+    finally:
+        daemon.close()
