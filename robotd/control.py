@@ -179,10 +179,12 @@ class ControlServer:
         sock: zmq.Socket[bytes] = self._context.socket(zmq.ROUTER)
         sock.setsockopt(zmq.LINGER, 0)
         sock.setsockopt(zmq.HANDSHAKE_IVL, HANDSHAKE_IVL_MS)
-        # Replies waiting for one client: a REQ client has one outstanding; a DEALER that
-        # asks for exports and never reads must not make the daemon hold a hundred copies
-        # of the tables (50 MB at 10k LTM edges).  Past it the ROUTER drops its replies.
-        sock.setsockopt(zmq.SNDHWM, 4)
+        # Replies waiting for one client: a DEALER that asks for exports and never reads must
+        # not make the daemon hold a hundred copies of the tables (50 MB at 10k LTM edges);
+        # past this the ROUTER drops that client's replies.  Not lower: ZeroMQ learns that
+        # replies were taken only every ~1 ms, and a poll may send MAX_REQUESTS_PER_POLL to
+        # one client (at 4, quick REQ clients lost replies).
+        sock.setsockopt(zmq.SNDHWM, 4 * MAX_REQUESTS_PER_POLL)
         sock.setsockopt(zmq.RCVHWM, 100)
         # Over this ZeroMQ drops the connection before buffering the message: a client
         # cannot make the daemon hold a gigabyte.  Up to it, an over-long request still
