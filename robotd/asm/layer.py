@@ -142,7 +142,7 @@ class ActionPatternLayer:
             raise KeyError(f"no action pattern {name!r}")
         if name == self.active and self.status is PatternStatus.RUNNING:
             return
-        self._close_pending(percept, reached=False)
+        self._close_firing(percept)
         self._close_journal(True)
         if self.active is not None and self.active != name:
             self.patterns[self.active].reset()
@@ -155,12 +155,26 @@ class ActionPatternLayer:
 
     def idle(self, percept: Percept) -> None:
         """Stop performing anything (the plan has nothing to fire)."""
-        self._close_pending(percept, reached=False)
+        self._close_firing(percept)
         self._close_journal(True)
         self.active = None
         self.status = PatternStatus.IDLE
         self._current = STOP
         self._until_s = float("-inf")
+
+    def _close_firing(self, percept: Percept) -> None:
+        """The plan moves on mid-primitive: the last step still earns its reward if it got there.
+
+        An exploring plan lets go of a pattern as soon as its situation changes, which is
+        usually *because* the pattern reached its reward state (move-to brought the robot
+        into position); without this, that transition was learned as unrewarded.
+        """
+        if (self.active is not None and self.status is PatternStatus.RUNNING
+                and self._pending is not None and self.patterns[self.active].reached(percept)):
+            self.rewards[self.active] += 1
+            self._close_pending(percept, reached=True)
+        else:
+            self._close_pending(percept, reached=False)
 
     def _close_pending(self, percept: Percept, *, reached: bool, failed: bool = False) -> None:
         if self._pending is None or self.active is None:
@@ -270,7 +284,10 @@ class ActionPatternLayer:
         they taught stays, as the paper learns each pattern from its own successful sequence.
         """
         if percept is not None and self.active is not None:
-            self._close_pending(percept, reached=self.patterns[self.active].reached(percept))
+            reached = self.patterns[self.active].reached(percept)
+            if reached and self._pending is not None and self.status is PatternStatus.RUNNING:
+                self.rewards[self.active] += 1  # the success that ends a trial counts too
+            self._close_pending(percept, reached=reached)
         else:
             self._pending = None
         self._close_journal(keep)

@@ -68,6 +68,31 @@ def test_reaching_the_reward_state_rewards_the_last_tuple_and_stops() -> None:
     assert layer.rewards["p"] == 1
 
 
+def test_a_firing_let_go_of_in_its_reward_state_is_still_rewarded() -> None:
+    # An exploring plan fires another pattern the moment the situation changes, mid-primitive,
+    # and the change is usually this pattern reaching its reward state.
+    for let_go in ("fire", "idle", "end_episode"):
+        learner = SPQL(n_actions=len(PRIMITIVES), seed=0)
+        reached = {"now": False}
+        pattern = LearnedPattern("p", lambda p, r=reached: "g" if r["now"] else "s",
+                                 lambda p, r=reached: r["now"], learner)
+        other = LearnedPattern("q", lambda p: "x", lambda p: False,
+                               SPQL(n_actions=len(PRIMITIVES), seed=1))
+        layer = make_layer({"p": pattern, "q": other})
+        layer.fire("p", percept(0.0))
+        layer.tick(percept(0.0))  # a primitive under way
+        reached["now"] = True
+        if let_go == "fire":
+            layer.fire("q", percept(0.2))  # before the primitive's boundary
+        elif let_go == "idle":
+            layer.idle(percept(0.2))
+        else:
+            layer.end_episode(True, percept(0.2))
+        assert layer.rewards["p"] == 1, let_go
+        assert learner.n_steps == 1 and max(learner.q_values("s")) > 0, let_go
+        assert learner.rewards.mean("g") == 1.0, let_go
+
+
 def test_run_mode_does_not_learn_and_takes_the_most_reliable_tuple() -> None:
     learner = SPQL(n_actions=len(PRIMITIVES), seed=0)
     for _ in range(5):
