@@ -61,6 +61,9 @@ class DBM:
     count: int = 0
     children: list[DBM] = field(default_factory=list)
     value: float = 0.0  # Eq. 2, as last evaluated (transient, not stored)
+    #: from the designer's plan: plan learning may replace it by a pattern that has proved
+    #: better, but never drops it for a low reliability (its pattern may be learning still)
+    designed: bool = False
 
     def walk(self, depth: int = 0) -> Iterator[tuple[int, DBM]]:
         """This node and its descendants, depth first, with their depths."""
@@ -76,9 +79,13 @@ class DBM:
 
     def to_plain(self) -> dict[str, Any]:
         """Plain data, the shape robotd.persist.schema checks (the value is not kept)."""
-        return {"pf": self.pf, "action_pattern": self.pattern,
-                "reliability": float(self.reliability), "count": int(self.count),
-                "children": [c.to_plain() for c in self.children]}
+        plain: dict[str, Any] = {"pf": self.pf, "action_pattern": self.pattern,
+                                 "reliability": float(self.reliability),
+                                 "count": int(self.count),
+                                 "children": [c.to_plain() for c in self.children]}
+        if self.designed:
+            plain["designed"] = True
+        return plain
 
     @classmethod
     def from_plain(cls, data: Mapping[str, Any]) -> DBM:
@@ -103,8 +110,11 @@ class DBM:
             raise ValueError(f"a DBM node lacks {exc.args[0]!r}") from None
         if not isinstance(pf, str) or not isinstance(pattern, str):
             raise ValueError("a DBM node's pf and action_pattern must be names")
+        designed = data.get("designed", False)
+        if not isinstance(designed, bool):
+            raise ValueError("a DBM node's designed must be true or false")
         return cls(pf, pattern, float(data.get("reliability", 0.0)),
-                   int(data.get("count", 0)))
+                   int(data.get("count", 0)), designed=designed)
 
 
 @dataclass

@@ -30,9 +30,11 @@ LTM keeps learning while the plan works.  After each update the LTM elements are
 consolidated into DBMs: a filter's most reliable pattern becomes a DBM once its reliability
 exceeds ``dbm_threshold`` and it has been tried ``min_count`` times (one lucky success is
 no knowledge); a DBM whose pattern another one beats (above the threshold, by
-``REPLACE_MARGIN``) is replaced, and one whose reliability fell below half the threshold
-after the task's goal was first reached is removed (one DBM per filter and task keeps the
-trees as small as Fig. 13(b), and lets a case (iii) exploration correct wrong knowledge).
+``REPLACE_MARGIN``) is replaced, and a learned one whose reliability fell below half the
+threshold after the task's goal was first reached is removed (a designed one stays: its
+pattern may still be learning, as in the daemon, where both learn at once).  One DBM per
+filter and task keeps the trees as small as Fig. 13(b), and lets a case (iii) exploration
+correct wrong knowledge.
 A DBM's reliability and count follow the LTM once its pair has been tried (a designed DBM
 keeps its own until then).
 Where a DBM hangs (:func:`arrange`): under the DBM whose pattern most often led to its filter
@@ -199,7 +201,8 @@ class PlanLearner:
                     node.count = visits[index]
                 replaced = (known and index != best
                             and values[best] > node.reliability + REPLACE_MARGIN)
-                failed = (tried and informed and visits[index] >= self.min_count
+                failed = (not node.designed and tried and informed
+                          and visits[index] >= self.min_count
                           and node.reliability < self.dbm_threshold / 2)
                 if replaced or failed:
                     remove(sbm, node)  # a better pattern replaces it, or it proved wrong

@@ -47,7 +47,7 @@ CHARGE_REPERTOIRE = ("search-charger", "approach-charger", "dock")
 
 def chain(*links: tuple[str, str], reliability: float = 1.0) -> list[DBM]:
     """DBMs each under the one before: ``[(pf, pattern), ...]`` as a one-element forest."""
-    nodes = [DBM(pf, pattern, reliability) for pf, pattern in links]
+    nodes = [DBM(pf, pattern, reliability, designed=True) for pf, pattern in links]
     for parent, child in itertools.pairwise(nodes):
         parent.children.append(child)
     return nodes[:1]

@@ -124,6 +124,34 @@ def test_a_better_pattern_replaces_a_filter_dbm_and_a_designed_one_waits_for_evi
     assert sbm.find("b", "p2") is not None
 
 
+@pytest.mark.parametrize("designed", [True, False])
+def test_a_designed_dbm_is_never_dropped_for_a_low_reliability_only_replaced(
+        designed: bool) -> None:
+    plan_learner, sbm, _ = make(min_count=1)
+    node = DBM("b", "p0", reliability=1.0, designed=designed)
+    sbm.dbms = [node]
+    plan_learner.observe(sbm, "c", "p3", "g", True)  # the goal is known: values mean something
+    for _ in range(4):  # its pattern fails, and nothing better is known for "b" yet
+        plan_learner.observe(sbm, "b", "p0", "b", False)
+    assert node.reliability < plan_learner.dbm_threshold / 2
+    assert (sbm.find("b", "p0") is not None) is designed
+    if designed:
+        for _ in range(3):  # a pattern that works there replaces it
+            plan_learner.observe(sbm, "b", "p2", "c", False)
+            plan_learner.observe(sbm, "c", "p3", "g", True)
+        assert sbm.find("b", "p0") is None and sbm.find("b", "p2") is not None
+
+
+def test_designed_survives_the_tables() -> None:
+    node = DBM("b", "p0", 0.5, 3, [DBM("c", "p3")], designed=True)
+    plain = node.to_plain()
+    assert plain["designed"] is True and "designed" not in plain["children"][0]
+    back = DBM.from_plain(plain)
+    assert back.designed and not back.children[0].designed
+    with pytest.raises(ValueError, match="designed"):
+        DBM.from_plain({**plain, "designed": "yes"})
+
+
 def test_one_dbm_per_filter_a_near_tie_keeps_the_one_in_place() -> None:
     # A pattern barely better (within REPLACE_MARGIN) neither replaces the filter's DBM nor
     # joins it; and a designed DBM not tried yet is replaced by a clearly better learned
