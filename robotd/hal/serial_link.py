@@ -14,9 +14,11 @@ to the daemon are on the daemon's clock.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import logging
 import os
 import select
+import termios
 import threading
 import time
 from collections.abc import Callable
@@ -186,9 +188,11 @@ class SerialLink:
     # --- the I/O thread ---------------------------------------------------------------------
 
     def _open_pyserial(self) -> Any:
-        return serial.serial_for_url(self.port_url, baudrate=self.baud,
+        port = serial.serial_for_url(self.port_url, baudrate=self.baud,
                                      timeout=self.timing.read_timeout_s, write_timeout=0.2,
                                      exclusive=True)
+        _refuse_other_openers(port)
+        return port
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -212,8 +216,7 @@ class SerialLink:
                 self._service()
             except (serial.SerialException, OSError) as exc:
                 log.debug("serial I/O error: %s", exc)
-                self._fail("serial: device lost (reconnecting)", time.monotonic(),
-                           stop_wheels=False)
+                self._fail(_lost_reason(exc), time.monotonic(), stop_wheels=False)
             except Exception as exc:  # a bug here must not leave a frozen, "healthy" board
                 reason = f"serial: internal error, {type(exc).__name__}: {exc} (reconnecting)"
                 if reason != self._fault:
@@ -462,6 +465,28 @@ class SerialLink:
             self._handshaken = False
             self._fault = "serial: closed"
             self._snapshot = self._snapshot.replace(connected=False)
+
+
+def _refuse_other_openers(port: Any) -> None:
+    """TIOCEXCL: no other (unprivileged) process opens the tty while robotd has it.
+
+    pyserial's ``exclusive`` is an advisory lock, which ``cat`` or a serial console ignore,
+    and then steal the board's replies.
+    """
+    try:
+        fd = port.fileno()
+    except (AttributeError, OSError, serial.SerialException):
+        return  # loop://, socket:// and the like
+    if os.isatty(fd):
+        with contextlib.suppress(OSError):
+            fcntl.ioctl(fd, termios.TIOCEXCL)
+
+
+def _lost_reason(exc: BaseException) -> str:
+    """The fault string of an I/O error on an open port."""
+    if "returned no data" in str(exc):  # readable, yet nothing there: a second reader won
+        return "serial: the port returned no data (another process reading it?) (reconnecting)"
+    return "serial: device lost (reconnecting)"
 
 
 def _selectable_fd(port: Any) -> int | None:

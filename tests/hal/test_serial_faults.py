@@ -205,3 +205,34 @@ def test_a_dead_io_thread_is_a_fault_not_a_frozen_healthy_board(linked, wait_for
     assert wait_for(lambda: not thread.is_alive())
     assert drive.fault == "serial: the I/O thread stopped (restart robotd)"
     assert hal.faults()["drive"] == drive.fault
+
+
+def test_no_other_process_opens_the_tty_while_the_link_has_it(linked, tmp_path) -> None:
+    import errno
+    import subprocess
+    import sys
+
+    if os.geteuid() != 0:
+        pytest.skip("needs root to try the open as another user")
+    hal, board, _ = linked
+    tty = os.path.realpath(board.path)
+    os.chmod(tty, 0o666)  # so that only TIOCEXCL can refuse "nobody"
+    code = ("import os, sys\n"
+            "os.setgid(65534); os.setuid(65534)\n"
+            "try:\n"
+            f"    os.close(os.open({tty!r}, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK))\n"
+            "except OSError as exc:\n"
+            "    sys.exit(exc.errno)\n")
+    result = subprocess.run([sys.executable, "-c", code], check=False, timeout=30)
+    assert result.returncode == errno.EBUSY  # a plain reader is kept out
+
+
+def test_a_port_that_reads_nothing_says_another_reader_may_have_it() -> None:
+    import serial
+
+    from robotd.hal.serial_link import _lost_reason
+
+    exc = serial.SerialException("device reports readiness to read but returned no data "
+                                 "(device disconnected or multiple access on port?)")
+    assert "another process reading it?" in _lost_reason(exc)
+    assert _lost_reason(OSError(5, "EIO")) == "serial: device lost (reconnecting)"
