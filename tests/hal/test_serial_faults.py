@@ -214,7 +214,7 @@ def test_no_other_process_opens_the_tty_while_the_link_has_it(linked, tmp_path) 
 
     if os.geteuid() != 0:
         pytest.skip("needs root to try the open as another user")
-    hal, board, _ = linked
+    _, board, _ = linked
     tty = os.path.realpath(board.path)
     os.chmod(tty, 0o666)  # so that only TIOCEXCL can refuse "nobody"
     code = ("import os, sys\n"
