@@ -86,6 +86,7 @@ class SerialLink:
         self._handshaken = False
         self._snapshot = BoardSnapshot(False, None, clock.monotonic(), 0.0, 0.0, None)
         self._last_rx_s = 0.0
+        self._bad_since_rx = 0  # bad frames since the last good one
         self._last_status_s = 0.0
         self._next_stream_fix_s = 0.0
         self._connected_s = 0.0
@@ -242,6 +243,7 @@ class SerialLink:
         self._pending.clear()
         self._bad_frames.clear()
         self._last_rx_s = now
+        self._bad_since_rx = 0
         with self._lock:
             self._handshaken = False
             self._targets.wheels = (0, 0)
@@ -298,6 +300,7 @@ class SerialLink:
     def _handle(self, frame: p.RawFrame, now: float) -> None:
         self.stats.frames_rx += 1
         self._last_rx_s = now
+        self._bad_since_rx = 0
         if self.trace:
             trace_log.info("rx %s", p.describe(frame))
         try:
@@ -361,6 +364,7 @@ class SerialLink:
 
     def _bad_frame(self, bad: p.BadFrame, now: float) -> None:
         self.stats.bad_frames += 1
+        self._bad_since_rx += 1
         if bad.reason == "crc":
             self.stats.crc_errors += 1
         if self.trace:
@@ -372,7 +376,13 @@ class SerialLink:
     def _check_timeouts(self, now: float) -> None:
         timing = self.timing
         if now - self._last_rx_s > timing.reply_timeout_s:
-            self._fail(f"serial: no reply for {timing.reply_timeout_s:g} s (reconnecting)", now)
+            if self._bad_since_rx:  # it answers, but nothing arrives intact
+                # (No count in it: a fault string stays the same while the fault lasts.)
+                self._fail(f"serial: no valid reply for {timing.reply_timeout_s:g} s (only "
+                           "bad frames: a noisy line, or the wrong baud?) (reconnecting)", now)
+            else:
+                self._fail(f"serial: no reply for {timing.reply_timeout_s:g} s "
+                           "(reconnecting)", now)
             return
         if self._handshaken:
             status_age_s = now - self._last_status_s

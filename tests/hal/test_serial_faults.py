@@ -109,6 +109,19 @@ def test_crc_errors(linked, wait_for) -> None:
     _assert_recovers(hal, board, drive, wait_for, connects)
 
 
+def test_a_board_whose_every_reply_is_damaged_is_not_called_silent(linked, wait_for) -> None:
+    hal, board, _ = linked
+    drive = _drive_forward(hal, board, wait_for)
+    board.mute = True  # nothing at all for a moment: the link drops ...
+    assert wait_for(lambda: "no reply" in (drive.fault or ""))
+    board.corrupt_crc = True  # ... and reconnects to a board whose replies all fail their CRC
+    board.mute = False
+    assert wait_for(lambda: "no valid reply" in (drive.fault or "")
+                    or "CRC errors" in (drive.fault or "")), drive.fault
+    board.corrupt_crc = False
+    assert wait_for(lambda: drive.fault is None, 4.0)
+
+
 def test_a_board_that_stops_answering(linked, wait_for) -> None:
     hal, board, _ = linked
     drive = _drive_forward(hal, board, wait_for)
