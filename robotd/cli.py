@@ -18,6 +18,7 @@ from typing import cast
 
 from robotd._version import __version__
 from robotd.errors import RobotdError
+from robotd.logs import stop_logging
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -268,6 +269,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return handler(args)
     except RobotdError as exc:
+        stop_logging()  # the log lines before it come first (they go through a thread)
         print(f"robotd: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
@@ -280,6 +282,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if os.environ.get("ROBOTD_DEBUG"):
             raise
         logging.getLogger("robotd").debug("unexpected error", exc_info=True)
+        stop_logging()
         print(f"robotd: internal error: {type(exc).__name__}: {exc} "
               "(run with ROBOTD_DEBUG=1 for the traceback)", file=sys.stderr)
         return 1
