@@ -171,9 +171,11 @@ def test_board_fault_bits_reach_the_devices(linked, wait_for) -> None:
 
 
 def test_ports_select_cannot_watch_fall_back_to_polling(settings, wait_for, fast_timing,
-                                                       monkeypatch) -> None:
+                                                       monkeypatch, tmp_path) -> None:
     monkeypatch.setattr("robotd.hal.serial_link._selectable_fd", lambda port: None)
-    with PtyBoard(KinematicPlant()) as board:
+    # A stable link, as udev gives the real board: the pty that comes back may have another
+    # number (the parallel tests make ptys too).
+    with PtyBoard(KinematicPlant(), link_path=tmp_path / "ttyROBOT") as board:
         drive = create_robot(HalUrl.parse(f"serial://{board.path}"), settings,
                              timing=fast_timing).drive
         with drive:
