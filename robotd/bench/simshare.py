@@ -9,11 +9,12 @@ none of that exists, so the real-time figures are reported with and without this
   tick, the camera at 15 fps), the CPU time of each tick's HAL calls, optionally paced by
   real sleeps as in real time;
 * :func:`start_ms`: in a child that has imported everything else a daemon imports and built
-  its brain (whose learners load ``numpy.random``, which the simulator uses too), the time
-  that importing ``sim_hal`` and opening the simulated HAL take (part of a simulated daemon's
-  start to READY=1, none of the robot's);
+  its brain, the time that importing ``sim_hal`` and opening the simulated HAL take (part of
+  a simulated daemon's start to READY=1, none of the robot's; ``numpy.random`` among it: the
+  learners load it only at their first draw, after READY=1);
 * :func:`memory_kb`: in a child interpreter that has already imported everything the daemon
-  imports but the simulator and built its brain, the resident set added by importing and
+  imports but the simulator (``numpy.random`` too, which the learners load at their first
+  draw) and built its brain, the resident set added by importing and
   opening the simulated HAL and running it for a few seconds of simulated time (steady), and
   its peak above that (the noise bank's transient).
 """
@@ -39,7 +40,8 @@ from robotd.bench.procfs import parse_status
 from robotd.clock import SimClock
 from robotd.config import Config
 from robotd.hal.registry import create_hal, hal_settings
-brain = AsmBrain(Config(), mode="learn")  # its learners load numpy.random: the robot's too
+brain = AsmBrain(Config(), mode="learn")
+import numpy.random  # the learners' first draw loads it (in learn mode): the robot's too
 
 def status():
     m = parse_status(pathlib.Path("/proc/self/status").read_text())
@@ -67,7 +69,9 @@ from robotd.asm.brain import AsmBrain
 from robotd.clock import SimClock
 from robotd.config import Config
 from robotd.hal.registry import create_hal, hal_settings
-brain = AsmBrain(Config(), mode="learn")  # its learners load numpy.random: the robot's too
+# (Not numpy.random: the learners load it at their first draw, after READY=1; before it, only
+# the simulator does, and that is its share.)
+brain = AsmBrain(Config(), mode="learn")
 started = time.perf_counter()
 hal = create_hal({SIM_URL!r}, hal_settings(Config(), SimClock()))  # imports sim_hal
 hal.open()
