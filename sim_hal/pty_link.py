@@ -26,6 +26,7 @@ import argparse
 import contextlib
 import dataclasses
 import os
+import queue
 import select
 import shutil
 import signal
@@ -73,6 +74,8 @@ class PtyBoard:
         self._slave: int | None = None
         self._pty_name = ""
         self._inject = bytearray()
+        #: vanish() requests for the board's own thread to act on (see vanish)
+        self._vanish_requests: queue.SimpleQueue[threading.Event] = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.bytes_dropped = 0
@@ -125,8 +128,20 @@ class PtyBoard:
     # --- faults -----------------------------------------------------------------------------
 
     def vanish(self) -> None:
-        """Close the pty and remove the link: the board is unplugged (it keeps running)."""
-        self._close_pty()
+        """Close the pty and remove the link: the board is unplugged (it keeps running).
+
+        The board's thread does it, between two of its steps: it holds the I/O lock over
+        each select(), and a caller waiting for that lock could wait for a second under load
+        (commands would still reach the "unplugged" board meanwhile).
+        """
+        thread = self._thread
+        if thread is None or not thread.is_alive():
+            self._close_pty()
+            return
+        done = threading.Event()
+        self._vanish_requests.put(done)
+        if not done.wait(2.0):
+            self._close_pty()  # the thread is stuck: as before
 
     def come_back(self) -> None:
         """A new pty, the link re-pointed at it: the board is plugged in again."""
@@ -192,6 +207,9 @@ class PtyBoard:
     def _run(self) -> None:
         firmware = self.firmware
         while not self._stop.is_set():
+            while not self._vanish_requests.empty():
+                self._close_pty()
+                self._vanish_requests.get().set()
             with self._io_lock:
                 master = self._master
                 if master is None:
