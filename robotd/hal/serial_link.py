@@ -347,7 +347,7 @@ class SerialLink:
     def _on_status(self, status: p.Status, now: float) -> None:
         self._last_status_s = now
         with self._lock:  # no logging under the lock the tick takes (a stalled journal)
-            restarted = self._odometry.update(status)
+            restarted = self._odometry.update(status, now)
             if restarted:
                 self.stats.board_resets += 1
             odo = self._odometry

@@ -167,10 +167,24 @@ class CommandTracker:
 UPTIME_WRAP_WINDOW_MS = 60_000
 
 
-def board_restarted(last_uptime_ms: int, uptime_ms: int) -> bool:
-    """Whether a board's uptime going from ``last`` to ``uptime_ms`` means it restarted."""
-    wrapped = (uptime_ms - last_uptime_ms) % (1 << 32) <= UPTIME_WRAP_WINDOW_MS
-    return uptime_ms < last_uptime_ms and not wrapped
+#: how much less than the host's elapsed time across a reconnect a board's uptime may advance
+#: (the last status's lateness, the reconnect's) before the board must have restarted meanwhile
+UPTIME_SLACK_MS = 1000
+
+
+def board_restarted(last_uptime_ms: int, uptime_ms: int, elapsed_ms: float | None = None
+                    ) -> bool:
+    """Whether a board's uptime going from ``last`` to ``uptime_ms`` means it restarted.
+
+    Its uptime went back (but for the 32-bit wrap); or, given the host's ``elapsed_ms``
+    between the two statuses, it advanced by clearly less than that: a board that restarted
+    while the link was down has been up for at most the outage, whatever its uptime.
+    """
+    advanced_ms = (uptime_ms - last_uptime_ms) % (1 << 32)
+    wrapped = advanced_ms <= UPTIME_WRAP_WINDOW_MS
+    if uptime_ms < last_uptime_ms and not wrapped:
+        return True
+    return elapsed_ms is not None and advanced_ms < elapsed_ms - UPTIME_SLACK_MS
 
 
 class TickOdometry:
@@ -180,16 +194,23 @@ class TickOdometry:
         self.left_mm = 0.0
         self.right_mm = 0.0
         self._last: p.Status | None = None
+        self._last_s: float | None = None  # host time the last status arrived
         self._rebase = True
 
     def rebase(self) -> None:
         """The next status is a new baseline (after a reconnect the counters may differ)."""
         self._rebase = True
 
-    def update(self, status: p.Status) -> bool:
-        """Take a status; returns True if it shows that the board restarted."""
+    def update(self, status: p.Status, now_s: float | None = None) -> bool:
+        """Take a status (arrived at host time ``now_s``); True if the board restarted."""
         last = self._last
-        restarted = last is not None and board_restarted(last.uptime_ms, status.uptime_ms)
+        # Across a reconnect only: on a live link a stalled host (or reader) delivers late
+        # statuses whose uptimes advanced less than the host's clock, and that is no restart.
+        elapsed_ms = (None if now_s is None or self._last_s is None or not self._rebase
+                      else (now_s - self._last_s) * 1000.0)
+        restarted = last is not None and board_restarted(last.uptime_ms, status.uptime_ms,
+                                                         elapsed_ms)
+        self._last_s = now_s
         if not (self._rebase or restarted or last is None
                 or last.ticks_per_100mm != status.ticks_per_100mm):
             per_mm = status.ticks_per_mm

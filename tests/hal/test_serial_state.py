@@ -52,6 +52,22 @@ def test_the_uptime_wrapping_after_49_days_is_not_a_restart() -> None:
     assert not board_restarted(100, 200)
 
 
+def test_a_restart_during_an_outage_is_seen_though_the_uptime_went_on() -> None:
+    odo = TickOdometry()
+    odo.update(_status(1000, 1000, uptime_ms=10_000), now_s=100.0)
+    odo.update(_status(1100, 1000, uptime_ms=10_050), now_s=100.05)
+    # The link drops for 8 s; the board restarts 3 s before it comes back.
+    odo.rebase()
+    assert odo.update(_status(50, 50, uptime_ms=13_000), now_s=108.05)
+    # A reconnect without a restart: the uptime went on as the host's clock did.
+    odo.rebase()
+    assert not odo.update(_status(60, 60, uptime_ms=16_000), now_s=111.1)
+    # On a live link a late status is no restart, however late.
+    assert not odo.update(_status(70, 60, uptime_ms=16_050), now_s=115.0)
+    assert board_restarted(10_050, 13_000, elapsed_ms=8000.0)
+    assert not board_restarted(10_050, 18_000, elapsed_ms=8000.0)
+
+
 def test_commands_retry_then_become_overdue() -> None:
     timing = LinkTiming(ack_timeout_s=0.05, retries=2, reply_timeout_s=0.5)
     tracker = CommandTracker(timing)
