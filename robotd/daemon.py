@@ -419,7 +419,7 @@ class Daemon:
         restarts = stats.get("board_resets", 0) - (before or {}).get("board_resets", 0)
         if before is not None and restarts > 0:
             self._event("board_restarted", f"the motor board restarted ({restarts}x since the "
-                        "last health message): its uptime went back", level="warning",
+                        "last health message), by its uptime", level="warning",
                         board_resets=stats.get("board_resets", 0))
 
     def _event(self, kind: str, message: str, *, level: str = "info", **data: Any) -> None:

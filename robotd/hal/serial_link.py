@@ -357,7 +357,7 @@ class SerialLink:
             if recovered:
                 self._fault = None
         if restarted:
-            log.warning("the motor board restarted (uptime went back)")
+            log.warning("the motor board restarted (its uptime says so)")
         if recovered:
             log.info("serial: link to %s is up", self.port_url)
         self._first_status.set()

@@ -255,8 +255,7 @@ class Autosaver:
                 log.exception("the tables writer failed")
                 now_s = self._clock.monotonic()
                 with self._cond:
-                    if self._first_change_s is None:  # the snapshot's changes: still unsaved
-                        self._first_change_s = self._last_change_s = now_s
+                    self._still_unsaved_locked(now_s)
                     self._busy = False
                     self._cond.notify_all()
                 for future in futures:
@@ -265,6 +264,11 @@ class Autosaver:
             # Otherwise the locals keep the last snapshot (a second copy of every table)
             # alive while this thread waits for the next save, possibly for good.
             del snapshot, futures
+
+    def _still_unsaved_locked(self, now_s: float) -> None:
+        """A save failed: its snapshot's changes are unsaved still (unless newer ones are)."""
+        if self._first_change_s is None:
+            self._first_change_s = self._last_change_s = now_s
 
     def _write(self, snapshot: TableSet, futures: list[Future[SaveResult]]) -> None:
         result: SaveResult | None = None
@@ -293,10 +297,7 @@ class Autosaver:
                     self.max_interval_s,
                     max(RETRY_MIN_S, self.debounce_s) * 2.0 ** min(self._failures - 1, 30)))
                 self._retry_after_s = now_s + delay_s
-                # The snapshot's changes are still unsaved.
-                if self._first_change_s is None:
-                    self._first_change_s = now_s
-                    self._last_change_s = now_s
+                self._still_unsaved_locked(now_s)
                 self._events.append(("tables_save_failed",
                                      {"message": f"saving the tables failed: {error}; "
                                                  f"retrying in {delay_s:.0f} s at the soonest",
