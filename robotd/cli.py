@@ -9,6 +9,7 @@ OpenCV.  A handler takes the parsed arguments and returns the exit code; bad inp
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import logging
 import os
@@ -260,7 +261,13 @@ def detach_stdout() -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``robotd`` console script and of ``python -m robotd``."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser(argv[0] if argv and argv[0] in _COMMANDS else None)
+    command = argv[0] if argv and argv[0] in _COMMANDS else None
+    if command == "run":
+        # What the daemon allocates before READY=1 (modules, its tables) lives as long as it
+        # does: the cyclic collector would only walk it again and again (~70 young collections,
+        # ~20 ms here, 10-15x that on the robot).  Daemon.setup freezes it and re-enables.
+        gc.disable()
+    parser = build_parser(command)
     args = parser.parse_args(argv)
     handler: Handler | None = getattr(args, "handler", None)
     if handler is None:

@@ -24,11 +24,12 @@ import tomllib
 import types
 import typing
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 from typing import Any, ClassVar, Literal, TypeVar, get_args, get_origin, get_type_hints
 
 from robotd.errors import ConfigError
+from robotd.records import record
 
 DEFAULT_CONFIG_PATH = Path("/etc/robotd/robotd.toml")
 DEFAULT_STATE_DIR = Path("/var/lib/robotd")
@@ -55,7 +56,7 @@ def _positive(obj: object, *names: str) -> None:
 # --- sections -----------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class RobotConfig:
     """Who this robot is and its body's dimensions."""
 
@@ -77,7 +78,7 @@ class RobotConfig:
         return self.id or socket.gethostname()
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class HalConfig:
     """Which backends to use: the robot's body, and optionally a separate camera."""
 
@@ -91,7 +92,7 @@ class HalConfig:
                "must be empty or an URL such as v4l2:///dev/video0")
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class CameraConfig:
     """The camera: image size, frame rate, field of view and where it sits on the robot."""
 
@@ -111,7 +112,7 @@ class CameraConfig:
         _check(-90 <= self.tilt_deg <= 90, "tilt_deg", self.tilt_deg, "must be in [-90, 90]")
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class PanTiltConfig:
     """The head's mechanical range, degrees (pan positive left, tilt positive up)."""
 
@@ -131,7 +132,7 @@ class PanTiltConfig:
                "must be below tilt_max_deg")
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class PowerConfig:
     """Battery voltages that count as empty and full."""
 
@@ -143,7 +144,7 @@ class PowerConfig:
                "must be positive and below full_v")
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class TickConfig:
     """The control loop's rate."""
 
@@ -158,7 +159,7 @@ class TickConfig:
         return 1.0 / self.rate_hz
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class ColourConfig:
     """An object's colour as an HSV box (OpenCV ranges: hue 0..179, s and v 0..255).
 
@@ -218,7 +219,7 @@ def _default_objects() -> dict[str, ColourConfig]:
     }
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class VisionConfig:
     """Colour segmentation: one HSV range per object label, and the clean-up of the masks.
 
@@ -252,7 +253,7 @@ def _increasing(values: tuple[float, ...]) -> bool:
     return all(values[i] < values[i + 1] for i in range(len(values) - 1))
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class FilterConfig:
     """The grid Bayesian filter of each logical sensor (see docs/vision.md for each value).
 
@@ -332,7 +333,7 @@ class FilterConfig:
                "'unknown' is reserved for a belief too spread to tell")
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class PrimitiveActionConfig:
     """One primitive motor action: wheel speeds held for a duration."""
 
@@ -367,7 +368,7 @@ def _default_primitives() -> dict[str, PrimitiveActionConfig]:
     }
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class ActionsConfig:
     """The primitive motor actions of the action pattern layer, by name."""
 
@@ -378,7 +379,7 @@ class ActionsConfig:
                "needs at least two actions")
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class LearnConfig:
     """The learner of the action patterns and of the DBMs, and its parameters.
 
@@ -445,7 +446,7 @@ def _default_repertoires() -> dict[str, tuple[str, ...]]:
     }
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class AsmConfig:
     """The action selection mechanism: perception filter geometry, pattern limits, gaze.
 
@@ -566,7 +567,7 @@ class AsmConfig:
         _check(0 < self.plan_gamma < 1, "plan_gamma", self.plan_gamma, "must be in (0, 1)")
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class RunConfig:
     """How the daemon runs: learning online or only using what it has learned."""
 
@@ -579,7 +580,7 @@ class RunConfig:
         _positive(self, "episode_timeout_s")
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class PersistConfig:
     """Where the learned tables live and how often they are saved."""
 
@@ -598,7 +599,7 @@ def _default_rates() -> dict[str, float]:
     return {"health": 1.0, "perception": 5.0, "asm": 5.0, "learn": 1.0, "event": 50.0}
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class TelemetryConfig:
     """The ZeroMQ PUB socket and the highest rate of each topic (messages per second)."""
 
@@ -617,7 +618,7 @@ class TelemetryConfig:
                "must be in [1, 100000]")
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class ControlConfig:
     """The control socket; any bind but loopback needs CURVE keys."""
 
@@ -632,14 +633,14 @@ class ControlConfig:
                "must be at least 64")
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class LogConfig:
     """Logging."""
 
     level: Literal["debug", "info", "warning", "error"] = "info"
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class Config:
     """The whole configuration of one robot."""
 

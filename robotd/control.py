@@ -24,7 +24,6 @@ import math
 import os
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -40,6 +39,7 @@ from robotd.curve import (
     server_key_pair,
 )
 from robotd.errors import RobotdError
+from robotd.records import record
 from robotd.zmq_util import HANDSHAKE_IVL_MS, bind_socket, check_endpoint, is_loopback
 
 if TYPE_CHECKING:  # annotations only: the config module is not light
@@ -62,7 +62,7 @@ _LOGGED_COMMANDS = frozenset(("pause", "resume", "mode", "save", "export"))  # t
 _LOG_INTERVAL_S = 10.0
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class Param:
     """One field of a command: its allowed types, optionally a fixed set of values."""
 

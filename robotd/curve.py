@@ -22,7 +22,6 @@ import datetime
 import logging
 import os
 import stat
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +29,7 @@ import zmq
 from zmq.utils import z85
 
 from robotd.errors import RobotdError
+from robotd.records import record
 
 log = logging.getLogger(__name__)
 
@@ -45,7 +45,7 @@ class CurveError(RobotdError):
     """A key file is missing, malformed or too widely readable, or keys are needed but absent."""
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class KeyPair:
     """A CURVE key pair, both halves Z85-encoded (40 ASCII bytes each)."""
 

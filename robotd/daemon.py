@@ -145,7 +145,9 @@ class Daemon:
         # What is alive now (modules, the loaded tables: ~80k objects) lives as long as the
         # daemon: out of the cyclic collector's way, a full collection in the tick is ~10x
         # shorter.  (Reference counting still frees what is dropped, e.g. replaced tables.)
+        # `robotd run` started with the collector off (robotd.cli): from here it runs.
         gc.freeze()
+        gc.enable()
         self._episode_start_s = self.clock.monotonic()
         self._ready = True
         self.notifier.ready(self._status_line())

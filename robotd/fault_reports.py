@@ -12,14 +12,15 @@ it stands for.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+
+from robotd.records import record
 
 #: a device is reported at most REPORTS_PER_INTERVAL times within this many seconds
 FAULT_REPORT_INTERVAL_S = 10.0
 REPORTS_PER_INTERVAL = 2
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class FaultReport:
     """One line for the log and the ``event`` topic."""
 

@@ -9,12 +9,12 @@ daemon turns consecutive readings into :class:`Motion` steps and keeps a pose es
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from robotd.hal.base import Odometry
+from robotd.records import record
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Motion:
     """A motion step in the robot frame at its start: mm forward, mm left, degrees CCW."""
 

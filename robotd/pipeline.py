@@ -8,7 +8,6 @@ allocate once (the extractor's buffers are made on the first frame).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from robotd.config import Config
@@ -16,6 +15,7 @@ from robotd.hal.base import PowerStatus
 from robotd.hal.bundle import Hal, Outcome
 from robotd.hal.camera_model import PinholeCamera
 from robotd.odometry import OdometryIntegrator
+from robotd.records import record
 from robotd.tickstats import TickStats
 
 if TYPE_CHECKING:
@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from robotd.vision import Detection, ObjectExtractor
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Sensed:
     """What one tick perceived and decided."""
 

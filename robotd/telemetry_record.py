@@ -20,7 +20,6 @@ import os
 import struct
 import zlib
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
@@ -29,6 +28,7 @@ import msgpack
 
 from robotd._version import __version__
 from robotd.errors import RobotdError
+from robotd.records import record
 
 FORMAT_VERSION = 1
 MAGIC_PREFIX = b"robotd telemetry recording v"
@@ -42,7 +42,7 @@ class RecordingError(RobotdError):
     """A recording cannot be written, or is unreadable, corrupt or of an unknown format."""
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class RecordedMessage:
     """One message of a recording."""
 

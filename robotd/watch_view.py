@@ -17,8 +17,10 @@ import json
 import math
 import shutil
 import time
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Any
+
+from robotd.records import record
 
 STALE_AFTER_S = 3.0  # a robot silent this long is shown as stale
 
@@ -157,7 +159,7 @@ def plain_line(topic: str, recv_t: float, message: dict[str, Any]) -> str:
     return _printable(f"{stamp} {message.get('robot', '?')} {topic} {summary(topic, message)}")
 
 
-@dataclass
+@record
 class _RobotState:
     last_rx_s: float = 0.0
     latest: dict[str, dict[str, Any]] = field(default_factory=dict)

@@ -10,10 +10,10 @@ whole battery up (drain and charge alike) so that charging episodes fit a short 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from robotd.records import record
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class BatteryParams:
     """The pack and its loads (defaults: ~75 min of driving at full speed, ~3 h idle)."""
 

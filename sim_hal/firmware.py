@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass
 from typing import Protocol
 
 from robotd.hal import protocol as p
+from robotd.records import record
 
 
 class Plant(Protocol):
@@ -134,7 +134,7 @@ class KinematicPlant:
         return self.bumper_contacts
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class FirmwareConfig:
     """The board's fixed properties."""
 

@@ -11,10 +11,11 @@ Everything here is plain data (no numpy), shared by the physics, the renderer an
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
+from robotd.records import record
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Rect:
     """An axis-aligned rectangle on the floor, metres."""
 
@@ -38,7 +39,7 @@ class Rect:
                 (self.x_max, self.y_max), (self.x_min, self.y_max))
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Wall:
     """A wall: a solid rectangular prism standing on the floor."""
 
@@ -47,7 +48,7 @@ class Wall:
     height_m: float
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Panel:
     """A coloured panel fixed on the face of a wall (seen only from the wall's side it faces).
 
@@ -65,7 +66,7 @@ class Panel:
     z_max_m: float
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class StartPose:
     """Where an episode starts: the robot's pose and the box's pose (headings in degrees)."""
 

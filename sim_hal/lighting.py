@@ -9,14 +9,15 @@ direction of the main light, which shades each face of the box and the walls dif
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
+
+from robotd.records import record
 
 if TYPE_CHECKING:
     import numpy as np
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Lighting:
     """One episode's light (the defaults are the neutral light of ``lighting=0``)."""
 

@@ -18,8 +18,9 @@ surface is too grey to be mistaken for them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 
+from robotd.records import record
 from sim_hal.layout import (
     DOCK,
     DOCK_PANEL,
@@ -48,7 +49,7 @@ DOCK_PANEL_BGR: Colour = (50.0, 170.0, 40.0)
 BOX_BGR: Colour = (40.0, 62.0, 212.0)
 
 
-@dataclass(slots=True)
+@record(slots=True)
 class Face:
     """A planar convex polygon: vertex indices (counter-clockwise seen from outside), normal."""
 
@@ -59,7 +60,7 @@ class Face:
     decals: list[Face] = field(default_factory=list)
 
 
-@dataclass(slots=True)
+@record(slots=True)
 class Prism:
     """A convex solid on the floor: its faces and its footprint (counter-clockwise)."""
 
@@ -68,7 +69,7 @@ class Prism:
     footprint: list[tuple[float, float]]
 
 
-@dataclass(slots=True)
+@record(slots=True)
 class Mesh:
     """The static scene: one vertex list and the polygons over it."""
 

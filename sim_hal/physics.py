@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 
+from robotd.records import record
 from sim_hal.collide import circle_rect, circle_square, square_rect
 from sim_hal.layout import ROOM, WALLS, Rect
 
@@ -63,7 +63,7 @@ def _near(x: float, y: float, reach_m: float) -> tuple[Rect, ...]:
     return tuple(found)
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class PhysicsParams:
     """The bodies and the floor."""
 

@@ -27,13 +27,13 @@ between two buffers, so the previous frame stays intact while the next one is dr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from robotd.hal.camera_model import PinholeCamera
+from robotd.records import record
 from sim_hal.collide import square_corners
 from sim_hal.lighting import Lighting
 from sim_hal.mesh import BOX_BGR, CEILING_BGR, Face, Mesh, Prism, build_mesh, prism_faces
@@ -50,7 +50,7 @@ if TYPE_CHECKING:  # annotations only: numpy.typing costs ~4 ms at start
     Image = npt.NDArray[np.uint8]
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class RenderParams:
     """The sensor: noise level (digital numbers, std) and the noise bank's slack."""
 

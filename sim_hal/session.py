@@ -15,13 +15,14 @@ the two events that must happen at their own instants, not when someone next loo
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import field
 
 from robotd.clock import Clock
+from robotd.records import record
 from sim_hal.world import SceneState, World, WorldParams
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class SessionParams:
     """The session's settings besides the world's."""
 

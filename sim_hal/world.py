@@ -44,13 +44,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Any
 
 import numpy as np
 
 from robotd.hal.base import PanTiltLimits
 from robotd.hal.bundle import Outcome
+from robotd.records import record
 from sim_hal.battery import Battery, BatteryParams
 from sim_hal.errors import SimInputError
 from sim_hal.layout import (
@@ -74,7 +75,7 @@ from sim_hal.options import option_start as _option_start
 from sim_hal.physics import Physics, PhysicsParams
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class WorldParams:
     """Everything fixed about a world across its episodes."""
 
@@ -103,7 +104,7 @@ class WorldParams:
             raise ValueError("camera_height_m must be in (0, 2)")
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Pose2D:
     """A pose on the floor: metres and radians (``heading_deg`` for people)."""
 
@@ -117,7 +118,7 @@ class Pose2D:
         return math.degrees(self.heading_rad)
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class SceneState:
     """What the camera sees at one instant: its pose, the box, the light, the sensor's seed."""
 

@@ -35,15 +35,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 
 from robotd.asm.percept import Percept, angle_diff_deg
 from robotd.config import AsmConfig
+from robotd.records import record
 
 FilterFn = Callable[[Percept], float]
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class PerceptionFilter:
     """A named stimulus and the value at which it releases."""
 

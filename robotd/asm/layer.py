@@ -14,13 +14,13 @@ from __future__ import annotations
 import enum
 from collections import Counter
 from collections.abc import Hashable, Mapping
-from dataclasses import dataclass
 
 from robotd.asm.gaze import GazeController
 from robotd.asm.pattern import ActionPattern
 from robotd.asm.percept import Percept
 from robotd.asm.primitives import STOP, Primitive, PrimitiveSet
 from robotd.asm.types import MotorCommand
+from robotd.records import record
 
 
 class PatternStatus(enum.Enum):
@@ -32,7 +32,7 @@ class PatternStatus(enum.Enum):
     GAVE_UP = "gave_up"  # ran ``step_limit`` primitives without reaching it: a failure
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class LayerTick:
     """This tick's command and the pattern's status; ``boundary`` marks a new primitive."""
 

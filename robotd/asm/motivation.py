@@ -44,14 +44,16 @@ from the config's starting plan and from the learned tables (``{sbm: [node, ...]
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Any
+
+from robotd.records import record
 
 DBM_EPSILON = 0.001  # the paper's example value of the constant of Eq. 2
 SETTLE_STEPS = 50  # Eq. 1 iterations from rest at most (it settles in a few)
 
 
-@dataclass
+@record
 class DBM:
     """A dynamic behaviour motivation: when ``pf`` is released, fire ``pattern``."""
 
@@ -117,7 +119,7 @@ class DBM:
                    int(data.get("count", 0)), designed=designed)
 
 
-@dataclass
+@record
 class SBM:
     """A static behaviour motivation: one task, its Eq. 1 terms and its DBM tree.
 
@@ -172,7 +174,7 @@ class SBM:
         return [d.to_plain() for d in self.dbms]
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Selection:
     """The outcome of one evaluation: the task, and the DBM to fire (None: no DBM applies)."""
 

@@ -8,13 +8,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 
 from robotd.asm.types import Observation
+from robotd.records import record
 from robotd.vision.statespace import ObjectState
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Percept:
     """What the robot perceives now (and, on the simulator, whether the task is done)."""
 

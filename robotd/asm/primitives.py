@@ -10,12 +10,11 @@ hand-designed ``search`` pattern (which keeps the wheels still while the head sw
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from robotd.config import ActionsConfig
+from robotd.records import record
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Primitive:
     """One primitive motor action."""
 

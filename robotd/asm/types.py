@@ -8,13 +8,14 @@ change it (py_trees' visitors).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Any, Protocol
 
 from robotd.hal.bundle import Outcome
+from robotd.records import record
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Observation:
     """One tick's view of the world, as the robot itself perceives it."""
 
@@ -29,7 +30,7 @@ class Observation:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class MotorCommand:
     """Wheel speeds and head angles for this tick, and a name for telemetry."""
 

@@ -18,10 +18,10 @@ import shutil
 import subprocess
 import sys
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 
 from robotd.errors import RobotdError
+from robotd.records import record
 
 #: the robot's libraries; a process importing only these is the reference for memory and start
 BARE_IMPORTS = ("numpy", "cv2", "zmq", "msgpack", "serial")
@@ -36,7 +36,7 @@ class BenchError(RobotdError):
     """The bench cannot run here, or was asked for something it cannot do."""
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class ProcMemory:
     """A process's memory as ``/proc/PID/status`` reports it (KiB), and its thread count."""
 

@@ -13,18 +13,18 @@ import importlib
 import importlib.util
 import inspect
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 from robotd.bench.procfs import BenchError
+from robotd.records import record
 
 Progress = Callable[[float], None]
 SIM_SPEED_PATH = Path(__file__).resolve().parent.parent.parent / "bench" / "sim_speed.py"
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class Section:
     """One section: its name, what it measures, its module, its usual durations."""
 

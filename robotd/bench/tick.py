@@ -35,13 +35,13 @@ import statistics
 import tempfile
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from robotd.bench.procfs import load_average
 from robotd.bench.rig import SilentNotifier, bench_config
 from robotd.clock import SimClock
+from robotd.records import record
 from robotd.tickstats import STAGES, Ring, TickStats
 
 TARGET_P50_MS = 1.5
@@ -220,7 +220,7 @@ def measure(ticks: int, blocks: int, *, seed: int = 1, pace_s: float = 0.0,
     return _result(recorded, blocks)
 
 
-@dataclass
+@record
 class _Recorded:
     """What one measurement recorded, in seconds, in tick order."""
 

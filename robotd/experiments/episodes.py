@@ -8,7 +8,7 @@ episode ends and a time limit per episode.  No sockets, no disk.
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Any
 
 from robotd.asm.brain import AsmBrain
@@ -18,9 +18,10 @@ from robotd.errors import HalError
 from robotd.hal.bundle import Hal, Outcome
 from robotd.hal.registry import create_hal, hal_settings
 from robotd.pipeline import Pipeline
+from robotd.records import record
 
 
-@dataclass
+@record
 class EpisodeResult:
     """One episode: how it ended, how long it took, what each pattern did."""
 

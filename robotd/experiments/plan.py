@@ -28,7 +28,7 @@ import json
 import statistics
 import sys
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Any
 
 from robotd.asm.brain import AsmBrain
@@ -41,6 +41,7 @@ from robotd.experiments.progress import Progress
 from robotd.experiments.seeds import run_seeds
 from robotd.experiments.simurl import experiment_url
 from robotd.hal.bundle import Outcome
+from robotd.records import record
 
 BATTERY_START = 0.4  # charge fraction at the start of every trial
 DRAIN = 10.0  # the simulator's battery time-lapse factor
@@ -52,7 +53,7 @@ GOAL_X_M = (0.75, 1.25)  # the goal's span along the north wall
 WALL_MARGIN_M = 0.16  # a box centre this near a wall touches it (half its side, and some)
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class Scenario:
     """The knobs of one run (the defaults are the documented experiment)."""
 
@@ -78,7 +79,7 @@ class Scenario:
                 "trial_timeout_s": self.timeout_s, "plan": "innate", "learner": "hand"}
 
 
-@dataclass
+@record
 class TrialResult:
     """One trial: did both tasks get done, and how many action patterns did it take."""
 

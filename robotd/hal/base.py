@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import abc
 import math
-from dataclasses import dataclass
 from types import TracebackType
 from typing import TYPE_CHECKING, Self
+
+from robotd.records import record
 
 if TYPE_CHECKING:
     import numpy as np
@@ -97,7 +98,7 @@ def _require_finite(name: str, value: float) -> float:
 # --- Camera -------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Frame:
     """One camera image: BGR ``uint8`` of shape (height, width, 3), its stamp and number.
 
@@ -144,7 +145,7 @@ class Camera(Device):
 # --- Pan/tilt head ------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class PanTiltLimits:
     """Mechanical range of the head, degrees (pan positive to the left, tilt positive up)."""
 
@@ -209,7 +210,7 @@ class PanTilt(Device):
 # --- Differential drive -------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Odometry:
     """Cumulative distance each wheel has rolled since ``open()``, millimetres, and its stamp.
 
@@ -276,7 +277,7 @@ class Drive(Device):
 # --- Power --------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class PowerStatus:
     """Battery voltage, whether it is charging, and when it was measured."""
 

@@ -11,11 +11,11 @@ from __future__ import annotations
 import enum
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any, Protocol
 
 from robotd.errors import HalError
 from robotd.hal.base import Camera, Device, Drive, PanTilt, Power
+from robotd.records import record
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +44,7 @@ class Arena(Protocol):
         ...
 
 
-@dataclass
+@record
 class Hal:
     """The four devices of one robot, and the simulator's arena if there is one."""
 

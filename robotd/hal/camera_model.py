@@ -12,10 +12,11 @@ seen from above), so an object right of the image centre has a negative bearing.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
+from robotd.records import record
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class PinholeCamera:
     """An ideal pinhole camera with square pixels, given by its size and horizontal FOV."""
 

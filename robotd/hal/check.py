@@ -15,7 +15,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, field
 from typing import Any
 
 from robotd.clock import RealClock
@@ -23,6 +23,7 @@ from robotd.errors import CheckFailedError, HalError
 from robotd.hal.base import Device
 from robotd.hal.bundle import Hal
 from robotd.hal.registry import HalSettings, create_hal
+from robotd.records import record
 
 WHEEL_SPEED_MM_S = 100.0
 WHEEL_TIME_S = 0.3  # per direction: 30 mm at 100 mm/s
@@ -32,7 +33,7 @@ SERVO_TIMEOUT_S = 1.5  # per sweep point
 CAMERA_TIME_S = 1.0
 
 
-@dataclass
+@record
 class CheckResult:
     """One line of the report."""
 

@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import enum
 import struct
-from dataclasses import dataclass
+
+from robotd.records import record
 
 PROTOCOL_VERSION = 1
 DELIMITER = b"\x00"
@@ -144,7 +145,7 @@ def cobs_decode(data: bytes | bytearray) -> bytes:
 # --- frames -----------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class RawFrame:
     """One decoded frame: its type byte (maybe unknown), sequence number and payload."""
 
@@ -153,7 +154,7 @@ class RawFrame:
     payload: bytes
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class BadFrame:
     """A run of bytes between delimiters that is not a valid frame, and why."""
 
@@ -255,7 +256,7 @@ def _int16(value: int, what: str) -> int:
     return value
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class SetWheels:
     """Wheel speeds, mm/s, positive forward."""
 
@@ -273,7 +274,7 @@ class SetWheels:
         return cls(*_unpack(_WHEELS, payload, "SET_WHEELS"))
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class SetPanTilt:
     """Head angles, centidegrees (pan positive left, tilt positive up)."""
 
@@ -290,7 +291,7 @@ class SetPanTilt:
         return cls(*_unpack(_PANTILT, payload, "SET_PANTILT"))
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class SetStream:
     """Status stream period, ms; 0 turns the stream off."""
 
@@ -306,7 +307,7 @@ class SetStream:
         return cls(*_unpack(_STREAM, payload, "SET_STREAM"))
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Ack:
     """The board's answer to a command: which type it acknowledges and the result."""
 
@@ -323,7 +324,7 @@ class Ack:
         return cls(*_unpack(_ACK, payload, "ACK"))
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Pong:
     """The reply to PING: protocol and firmware versions and the board's motor watchdog."""
 
@@ -341,7 +342,7 @@ class Pong:
         return cls(*_unpack(_PONG, payload, "PONG"))
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Status:
     """One status report of the board (both STATUS and STATUS_STREAM carry it)."""
 

@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import TYPE_CHECKING, cast
 
 from robotd.errors import HalError
 from robotd.hal.base import Camera, PanTiltLimits
 from robotd.hal.url import HalUrl
+from robotd.records import record
 
 if TYPE_CHECKING:
     from robotd.clock import Clock
@@ -29,7 +30,7 @@ if TYPE_CHECKING:
     from robotd.hal.bundle import Hal
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class HalSettings:
     """What a backend needs besides its URL: the clock and the robot's physical settings."""
 

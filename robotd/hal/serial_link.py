@@ -22,7 +22,6 @@ import termios
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import serial
@@ -41,6 +40,7 @@ from robotd.hal.serial_state import (
     result_name,
     type_name,
 )
+from robotd.records import record
 
 __all__ = ["BoardSnapshot", "LinkStats", "LinkTiming", "SerialFactory", "SerialLink"]
 
@@ -50,7 +50,7 @@ trace_log = logging.getLogger("robotd.hal.serial.trace")
 SerialFactory = Callable[[], Any]  # returns an open pyserial-like port
 
 
-@dataclass
+@record
 class _Targets:
     wheels: tuple[int, int] = (0, 0)
     wheels_dirty: bool = False

@@ -14,14 +14,15 @@ from __future__ import annotations
 import collections
 import logging
 import os
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 from robotd.hal import protocol as p
+from robotd.records import record
 
 log = logging.getLogger("robotd.hal.serial")
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class LinkTiming:
     """The link's time constants (tests shorten them; the defaults suit the real board)."""
 
@@ -50,7 +51,7 @@ class LinkTiming:
         return 0 if self.status_hz == 0 else round(1000 / self.status_hz)
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class BoardSnapshot:
     """What the devices read: the latest status and the odometry integrated from it."""
 
@@ -66,7 +67,7 @@ class BoardSnapshot:
         return replace(self, **changes)  # type: ignore[arg-type]
 
 
-@dataclass
+@record
 class LinkStats:
     """Counters for diagnostics and tests."""
 
@@ -81,7 +82,7 @@ class LinkStats:
     board_resets: int = 0
 
 
-@dataclass
+@record
 class _Pending:
     seq: int
     frame: bytes

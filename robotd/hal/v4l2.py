@@ -18,7 +18,6 @@ import logging
 import os
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import cv2
@@ -28,13 +27,14 @@ from robotd.errors import HalError
 from robotd.hal.base import Camera, Frame
 from robotd.hal.registry import HalSettings
 from robotd.hal.url import HalUrl
+from robotd.records import record
 
 log = logging.getLogger("robotd.hal.v4l2")
 
 CaptureFactory = Callable[[str | int], Any]  # returns a cv2.VideoCapture-like object
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class CaptureTiming:
     """The capture thread's time constants (tests shorten them)."""
 

@@ -11,12 +11,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import field
 
 import numpy as np
 
 from robotd.learn.base import TabularLearner
 from robotd.learn.envs import DiscreteEnv
+from robotd.records import record
 
 
 def optimal_steps(env: DiscreteEnv, tolerance: float = 1e-9) -> float:
@@ -83,7 +84,7 @@ def run_episode(env: DiscreteEnv, agent: TabularLearner, max_steps: int,
     return max_steps
 
 
-@dataclass
+@record
 class Run:
     """One learner's training on one problem, to near-optimality (or the episode limit).
 

@@ -32,7 +32,7 @@ import stat
 import struct
 import zlib
 from collections.abc import Iterable, Iterator, Mapping
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Any, BinaryIO
 
 import msgpack
@@ -44,6 +44,7 @@ from robotd.persist.migrations import MIGRATIONS, Document, Migrations
 from robotd.persist.plain import check_plain, describe, key_path
 from robotd.persist.schema import check_learner_state, check_plan
 from robotd.persist.signature import DIGEST_BYTES, signature_digest
+from robotd.records import record
 
 MAGIC = b"\x89RBT\r\n\x1a\n"
 _PREFIX = struct.Struct("<8sHH")
@@ -58,7 +59,7 @@ MAX_ROBOT_ID_CHARS = 256
 MAX_HISTORY = 32
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class TableSet:
     """What one robot learned, as plain data: the part of a file a robot loads.
 
@@ -74,7 +75,7 @@ class TableSet:
     history: list[dict[str, Any]] = field(default_factory=list)
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class Header:
     """The fixed fields at the start of a file."""
 
@@ -91,7 +92,7 @@ class Header:
     signature_digest: bytes
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class TableFile:
     """A decoded file: its header, its contents, and where it came from."""
 

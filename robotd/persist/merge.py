@@ -28,16 +28,16 @@ prove.
 from __future__ import annotations
 
 from collections.abc import Callable, Hashable, Mapping
-from dataclasses import dataclass
 from typing import Any
 
 from robotd.persist.errors import IncompatibleTableError
 from robotd.persist.format import TableSet
 from robotd.persist.plain import describe, freeze, key_path, thaw
 from robotd.persist.schema import iter_ltm, iter_q, node_key
+from robotd.records import record
 
 
-@dataclass
+@record
 class MergeReport:
     """What a merge combined and what it added, for the CLI's one-line summary."""
 

@@ -28,7 +28,7 @@ import logging
 import os
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import field
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -50,6 +50,7 @@ from robotd.persist.format import (
 from robotd.persist.fsutil import fsync_dir, move_aside, write_durably
 from robotd.persist.migrations import MIGRATIONS, Migrations
 from robotd.persist.signature import check_signature
+from robotd.records import record
 
 log = logging.getLogger("robotd.persist")
 _Checked = TypeVar("_Checked")
@@ -62,7 +63,7 @@ TABLES_NAME = "tables.rbt"
 LOCK_NAME = "tables.lock"
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class SaveResult:
     """What one save wrote."""
 
@@ -73,7 +74,7 @@ class SaveResult:
     events: list[tuple[str, dict[str, Any]]] = field(default_factory=list)
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class LoadResult:
     """What :meth:`TableStore.load` found: a file, or nothing (fresh tables), and the events."""
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import os
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -22,11 +21,12 @@ from robotd.persist.fsutil import publish
 from robotd.persist.merge import MergeReport, merge_tables
 from robotd.persist.signature import check_signature
 from robotd.persist.store import SaveResult, TableStore
+from robotd.records import record
 
 ImportMode = Literal["replace", "merge"]
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class ExportResult:
     """What an export copied."""
 
@@ -123,7 +123,7 @@ def write_tables_file(path: str | os.PathLike[str], tables: TableSet, *,
     return len(data)
 
 
-@dataclass(frozen=True)
+@record(frozen=True)
 class ImportResult:
     """What an import did."""
 

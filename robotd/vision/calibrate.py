@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import re
-from dataclasses import dataclass
 from typing import Any, cast
 
 import cv2
@@ -21,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from robotd.errors import UsageError, VisionInputError
+from robotd.records import record
 
 _MIN_SAT = 100  # below this a pixel is greyish: tinted walls and floors under warm light
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")  # a TOML key that needs no quotes
@@ -29,7 +29,7 @@ _HUE_MARGIN = 4
 _MIN_PIXELS = 20
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Suggestion:
     """A suggested HSV range and how well it separates the object in this frame."""
 

@@ -26,7 +26,6 @@ per-blob results OpenCV returns.  The masks of the last frame stay readable thro
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, cast
 
 import cv2
@@ -35,6 +34,7 @@ import numpy as np
 from robotd.config import ColourConfig, VisionConfig
 from robotd.errors import VisionInputError
 from robotd.hal.camera_model import PinholeCamera
+from robotd.records import record
 from robotd.vision.detection import Detection
 from robotd.vision.geometry import HeadGeometry
 from robotd.vision.hsv_lut import LOOKUP_IS_FASTER, HsvRangeMasks
@@ -53,7 +53,7 @@ _COMPACT = 0.6
 _BORDER_CONFIDENCE = 0.1
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class _ColourRange:
     """An object's HSV range as inRange bounds (two pairs when the hue wraps), and its shape."""
 
@@ -86,7 +86,7 @@ def _colour_range(label: str, colour: ColourConfig) -> _ColourRange:
                         colour.top_height_m, colour.depth_m)
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class _Blob:
     """The chosen component of one mask, before it becomes a :class:`Detection`."""
 

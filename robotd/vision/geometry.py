@@ -14,16 +14,16 @@ Pure Python (no numpy): it runs a few times per frame, on blob centroids only.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from robotd.hal.camera_model import PinholeCamera
+from robotd.records import record
 
 # A ray must climb or fall at least this steeply (its z component over its length) for its
 # intersection with a horizontal plane to be trusted: near the horizon one pixel spans metres.
 _MIN_SLOPE = 0.02
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class HeadGeometry:
     """The camera model plus where the camera is on the robot."""
 

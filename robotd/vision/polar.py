@@ -26,12 +26,12 @@ with a floor (an outlier is possible); no detection multiplies the cells the cam
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from robotd.config import FilterConfig
+from robotd.records import record
 
 if TYPE_CHECKING:  # annotations only: numpy.typing costs ~4 ms at start
     import numpy.typing as npt
@@ -45,7 +45,7 @@ _UNIFORM_MIX = 1e-4
 _BLUR_AT_CELLS = 0.5
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Measurement:
     """What one object's detection says, in the robot body frame."""
 
@@ -54,7 +54,7 @@ class Measurement:
     confidence: float
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class Readout:
     """The estimates of one object read from its belief."""
 

@@ -27,10 +27,10 @@ table store import this without numpy.
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass
 from typing import Any
 
 from robotd.config import FilterConfig
+from robotd.records import record
 
 UNKNOWN = "unknown"
 
@@ -38,7 +38,7 @@ UNKNOWN = "unknown"
 PAPER_SYMBOLS = {"box": "gamma", "goal": "delta"}
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class BearingStates:
     """The sectors of the circle that name an object's bearing."""
 
@@ -78,7 +78,7 @@ class BearingStates:
         return -outer[k + 1], -outer[k]
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class DistanceBands:
     """Named distance bands (``touching``, ``near``, ``far``)."""
 
@@ -99,7 +99,7 @@ class DistanceBands:
         return self.band_names
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class StateVariable:
     """One discrete variable: its name and its values (plus ``unknown``)."""
 
@@ -112,7 +112,7 @@ class StateVariable:
         return len(self.values)
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class StateSpace:
     """The discrete variables the logical sensors output, for the tables' signature."""
 
@@ -132,7 +132,7 @@ class StateSpace:
         }
 
 
-@dataclass(frozen=True, slots=True)
+@record(frozen=True, slots=True)
 class ObjectState:
     """One object's discrete perceptual state and the estimates behind it.
 
