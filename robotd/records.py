@@ -75,6 +75,31 @@ def _hash_fn(cls: type, names: list[str]) -> Callable[[Any], int]:
     return _named(hash_, cls, "__hash__")
 
 
+_LIGHT_FROZEN = "__record_frozen__"  # in the class of a record frozen by the closures below
+
+
+def _frozen_setattr_fn(cls: type, names: frozenset[str]) -> Callable[[Any, str, Any], None]:
+    def setattr_(self: Any, name: str, value: Any) -> None:
+        if name in names and name not in self.__dict__:
+            object.__setattr__(self, name, value)  # __init__'s: the field's first value
+        elif type(self) is cls or name in names:
+            # dataclasses' frozen rule, and message
+            raise dataclasses.FrozenInstanceError(f"cannot assign to field {name!r}")
+        else:
+            object.__setattr__(self, name, value)  # a subclass's own attribute
+
+    return _named(setattr_, cls, "__setattr__")
+
+
+def _frozen_delattr_fn(cls: type, names: frozenset[str]) -> Callable[[Any, str], None]:
+    def delattr_(self: Any, name: str) -> None:
+        if type(self) is cls or name in names:
+            raise dataclasses.FrozenInstanceError(f"cannot delete field {name!r}")
+        object.__delattr__(self, name)
+
+    return _named(delattr_, cls, "__delattr__")
+
+
 def _has_explicit_hash(cls: type) -> bool:
     # dataclasses' rule: a __hash__ in the class body counts, unless it is the None that Python
     # puts there for a class that defines __eq__.
@@ -91,16 +116,31 @@ def _process(cls: type, params: dict[str, Any]) -> type:
         return dataclasses.dataclass(cls, repr=want_repr, eq=want_eq, **params)
     explicit_hash = _has_explicit_hash(cls)
     own_repr, own_eq = "__repr__" in cls.__dict__, "__eq__" in cls.__dict__
+    frozen = params.get("frozen", False)
+    # Frozen without slots: the guard is a closure too (below), and dataclasses is asked for a
+    # mutable class, whose __init__ assigns through it.  Not with slots (the records built in
+    # the tick: their __init__ stays at C speed) nor under a base frozen the compiled way
+    # (dataclasses refuses to mix the two).
+    light = frozen and not params.get("slots", False) and all(
+        _LIGHT_FROZEN in base.__dict__ or not dataclasses.is_dataclass(base)
+        for base in cls.__mro__[1:])
+    if light:
+        params["frozen"] = False
     new_cls: type = dataclasses.dataclass(cls, repr=False, eq=False, **params)
     fields = dataclasses.fields(new_cls)
     methods: dict[str, Any] = {}
+    if light:
+        names = frozenset(f.name for f in fields)
+        methods["__setattr__"] = _frozen_setattr_fn(new_cls, names)
+        methods["__delattr__"] = _frozen_delattr_fn(new_cls, names)
+        methods[_LIGHT_FROZEN] = True
     if want_repr and not own_repr:
         methods["__repr__"] = _repr_fn(new_cls, [f.name for f in fields if f.repr])
     if want_eq:
         if not own_eq:
             methods["__eq__"] = _eq_fn(new_cls, [f.name for f in fields if f.compare])
         if not explicit_hash:
-            if params.get("frozen", False):
+            if frozen:
                 hashed = [f.name for f in fields if (f.compare if f.hash is None else f.hash)]
                 methods["__hash__"] = _hash_fn(new_cls, hashed)
             else:

@@ -88,14 +88,53 @@ def test_records_pickle() -> None:
         assert pickle.loads(pickle.dumps(rec)) == rec
 
 
-def test_a_frozen_record_refuses_assignment_and_a_slotted_one_new_attributes() -> None:
-    _, rec_cls = _pair({"frozen": True, "slots": True})
-    rec = rec_cls(1.0)
+@pytest.mark.parametrize("slots", [False, True])
+def test_a_frozen_record_refuses_assignment_as_a_frozen_dataclass(slots: bool) -> None:
+    ref_cls, rec_cls = _pair({"frozen": True, "slots": slots})
+    for cls in (ref_cls, rec_cls):
+        rec = cls(1.0)
+        for name in ("x_mm", "label"):
+            with pytest.raises(dataclasses.FrozenInstanceError, match=name):
+                setattr(rec, name, 2.0)
+        # A new attribute: FrozenInstanceError; with slots, Python 3.11's frozen dataclass
+        # raises TypeError (its __setattr__ names the class it replaced), as does the record.
+        with pytest.raises((TypeError, dataclasses.FrozenInstanceError) if slots
+                           else dataclasses.FrozenInstanceError):
+            rec.new_attribute = 2.0
+        with pytest.raises(dataclasses.FrozenInstanceError, match="x_mm"):
+            del rec.x_mm
+        assert rec.x_mm == 1.0
+        assert dataclasses.replace(rec, x_mm=3.0).x_mm == 3.0
+        assert hasattr(rec, "__dict__") is not slots
+
+
+def test_a_frozen_record_normalises_in_post_init_and_a_plain_subclass_adds_attributes() -> None:
+    @_record(frozen=True)
+    class Speed:
+        mm_s: float
+
+        def __post_init__(self) -> None:
+            object.__setattr__(self, "mm_s", float(self.mm_s))  # as a frozen dataclass does
+
+    class Tagged(Speed):
+        pass
+
+    speed = Speed(3)  # type: ignore[arg-type]
+    assert speed.mm_s == 3.0 and type(speed.mm_s) is float
     with pytest.raises(dataclasses.FrozenInstanceError):
-        rec.x_mm = 2.0
+        speed.mm_s = 4.0
+    tagged = Tagged(1.0)
+    tagged.note = "a subclass's own attribute"  # type: ignore[attr-defined]
     with pytest.raises(dataclasses.FrozenInstanceError):
-        del rec.x_mm
-    assert not hasattr(rec, "__dict__")
+        tagged.mm_s = 2.0
+
+    @_record(frozen=True)
+    class Faster(Speed):
+        factor: float = 2.0
+
+    assert Faster(1.0).factor == 2.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        Faster(1.0).factor = 3.0
 
 
 def test_methods_of_the_class_body_are_kept() -> None:
