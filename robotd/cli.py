@@ -15,7 +15,7 @@ import logging
 import os
 import sys
 from collections.abc import Callable, Sequence
-from typing import cast
+from typing import Any, cast
 
 from robotd._version import __version__
 from robotd.errors import RobotdError
@@ -24,8 +24,35 @@ from robotd.logs import stop_logging
 Handler = Callable[[argparse.Namespace], int]
 
 
+def _terminal_columns() -> int:
+    """``shutil.get_terminal_size().columns``, without importing shutil (see :class:`_Parser`)."""
+    try:
+        columns = int(os.environ.get("COLUMNS", "0"))
+    except ValueError:
+        columns = 0
+    if columns <= 0:
+        try:
+            columns = os.get_terminal_size(sys.__stdout__.fileno()).columns  # type: ignore[union-attr]
+        except (AttributeError, ValueError, OSError):
+            columns = 80  # not a terminal: shutil's fallback
+    return columns
+
+
+def _help_formatter(prog: str) -> argparse.HelpFormatter:
+    return argparse.HelpFormatter(prog, width=_terminal_columns() - 2)  # argparse's margin
+
+
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose usage errors exit 2 with one line (argparse's own contract)."""
+    """An ArgumentParser whose usage errors exit 2 with one line (argparse's own contract).
+
+    Its help formatter is given the terminal's width: without one, argparse imports shutil
+    for it (and shutil bz2, lzma and zlib) at the first ``add_argument``, ~2.5 ms of every
+    ``robotd run``'s start.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _help_formatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -267,6 +294,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         # does: the cyclic collector would only walk it again and again (~70 young collections,
         # ~20 ms here, 10-15x that on the robot).  Daemon.setup freezes it and re-enables.
         gc.disable()
+        # OpenBLAS starts a thread per core at numpy's import, and they spin waiting for work:
+        # the daemon's products are small (the polar grid's few hundred cells, never worth a
+        # thread) and the spinning took a core from the start and from the tick's own threads.
+        # (Set before numpy's import; the robot's one core has no BLAS threads anyway.  An
+        # operator's value wins.)
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = build_parser(command)
     args = parser.parse_args(argv)
     handler: Handler | None = getattr(args, "handler", None)

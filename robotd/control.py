@@ -31,19 +31,15 @@ import msgpack
 import zmq
 
 from robotd.control_client import ControlClient, ControlError, request
-from robotd.curve import (
-    ZAP_DOMAIN,
-    KeyPair,
-    ZapHandler,
-    load_authorized_keys,
-    server_key_pair,
-)
 from robotd.errors import RobotdError
 from robotd.records import record
 from robotd.zmq_util import HANDSHAKE_IVL_MS, bind_socket, check_endpoint, is_loopback
 
-if TYPE_CHECKING:  # annotations only: the config module is not light
+# Annotations only: the config module is not light, and robotd.curve (with z85 and datetime,
+# ~1.5 ms of a start) is imported only for a CURVE socket.
+if TYPE_CHECKING:
     from robotd.config import ControlConfig
+    from robotd.curve import KeyPair, ZapHandler
     from robotd.telemetry import TelemetryPublisher
 
 __all__ = ["BUILTIN_COMMANDS", "ControlClient", "ControlError", "ControlServer", "Handler",
@@ -155,6 +151,8 @@ class ControlServer:
         curve = self._curve_wanted or not is_loopback(endpoint)
         authorized: dict[bytes, str] = {}
         if curve:
+            from robotd.curve import load_authorized_keys, server_key_pair
+
             authorized = load_authorized_keys(self.config.authorized_keys_dir)
             if not authorized:
                 raise ControlError(
@@ -166,6 +164,8 @@ class ControlServer:
             self._context = zmq.Context(io_threads=1)
         try:
             if curve:
+                from robotd.curve import ZapHandler
+
                 self._zap = ZapHandler(self._context, authorized)
             self._sock = self._make_socket(endpoint)
         except RobotdError:
@@ -191,6 +191,8 @@ class ControlServer:
         # gets a readable error.
         sock.setsockopt(zmq.MAXMSGSIZE, 16 * self.config.max_request_bytes)
         if self._server_keys is not None:
+            from robotd.curve import ZAP_DOMAIN
+
             sock.setsockopt(zmq.CURVE_SERVER, 1)
             sock.setsockopt(zmq.CURVE_SECRETKEY, self._server_keys.secret)
             sock.setsockopt(zmq.CURVE_PUBLICKEY, self._server_keys.public)
@@ -221,6 +223,8 @@ class ControlServer:
         """Read the client key folder again (e.g. on SIGHUP); returns how many keys count."""
         if self._zap is None:
             return 0
+        from robotd.curve import load_authorized_keys
+
         self._zap.authorized = load_authorized_keys(self.config.authorized_keys_dir)
         return len(self._zap.authorized)
 

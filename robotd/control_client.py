@@ -8,14 +8,16 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import msgpack
 import zmq
 
-from robotd.curve import KeyPair
 from robotd.errors import RobotdError
 from robotd.zmq_util import check_endpoint, connect_socket
+
+if TYPE_CHECKING:  # robotd.curve only for a CURVE server (the daemon imports this module)
+    from robotd.curve import KeyPair
 
 
 class ControlError(RobotdError):
@@ -40,6 +42,8 @@ class ControlClient:
         self.timeout_s = float(timeout_s)
         self._server_key = server_public_key
         if server_public_key is not None and client_keys is None:
+            from robotd.curve import KeyPair
+
             public, secret = zmq.curve_keypair()
             client_keys = KeyPair(public, secret)
         self._client_keys = client_keys

@@ -75,18 +75,80 @@ def _hash_fn(cls: type, names: list[str]) -> Callable[[Any], int]:
     return _named(hash_, cls, "__hash__")
 
 
-_LIGHT_FROZEN = "__record_frozen__"  # in the class of a record frozen by the closures below
+_UNCOMPILED = "__record_uncompiled__"  # in the class of a record made without compiling
+
+
+def _init_fn(cls: type, fields: tuple[dataclasses.Field[Any], ...]) -> Callable[..., None]:
+    """The ``__init__`` dataclasses would write, its arguments bound by a signature.
+
+    ~10 us a call instead of ~1 us: for the records built now and then (a config, a save's
+    result), not in the tick.
+    """
+    import inspect  # dataclasses imported it already
+
+    positional: list[inspect.Parameter] = []
+    keyword: list[inspect.Parameter] = []
+    for f in fields:
+        if not f.init:
+            continue
+        if f.default is not dataclasses.MISSING:
+            default: Any = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            default = _FACTORY
+        else:
+            default = inspect.Parameter.empty
+        kind = inspect.Parameter.KEYWORD_ONLY if f.kw_only else (
+            inspect.Parameter.POSITIONAL_OR_KEYWORD)
+        (keyword if f.kw_only else positional).append(
+            inspect.Parameter(f.name, kind, default=default, annotation=f.type))
+    try:
+        signature = inspect.Signature([*positional, *keyword], return_annotation=None)
+    except ValueError:  # as dataclasses says it, when the class is made
+        names = [p.name for p in positional]
+        late = next(p.name for i, p in enumerate(positional) if p.default is p.empty
+                    and any(q.default is not q.empty for q in positional[:i]))
+        raise TypeError(f"non-default argument {late!r} follows default argument "
+                        f"(in {cls.__qualname__}: {', '.join(names)})") from None
+    # (name, init, default, factory) in field order: dataclasses' order of assignment
+    specs = [(f.name, f.init, f.default, f.default_factory) for f in fields]
+    post_init = getattr(cls, "__post_init__", None) is not None
+    setter = object.__setattr__  # past a frozen record's guard, as dataclasses' frozen init
+    missing = dataclasses.MISSING
+
+    def init(self: Any, /, *args: Any, **kwargs: Any) -> None:
+        given = signature.bind(*args, **kwargs).arguments
+        for name, in_init, default, factory in specs:
+            if in_init and name in given:
+                value = given[name]
+            elif factory is not missing:
+                value = factory()
+            elif in_init:
+                value = default
+            else:
+                continue  # init=False without a factory: the class attribute, as dataclasses
+            setter(self, name, value)
+        if post_init:
+            self.__post_init__()
+
+    init.__signature__ = signature.replace(  # type: ignore[attr-defined]
+        parameters=[inspect.Parameter("self", inspect.Parameter.POSITIONAL_ONLY),
+                    *signature.parameters.values()])
+    return _named(init, cls, "__init__")
+
+
+class _Factory:
+    def __repr__(self) -> str:
+        return "<factory>"  # dataclasses' own mark for a default factory in a signature
+
+
+_FACTORY = _Factory()
 
 
 def _frozen_setattr_fn(cls: type, names: frozenset[str]) -> Callable[[Any, str, Any], None]:
     def setattr_(self: Any, name: str, value: Any) -> None:
-        if name in names and name not in self.__dict__:
-            object.__setattr__(self, name, value)  # __init__'s: the field's first value
-        elif type(self) is cls or name in names:
-            # dataclasses' frozen rule, and message
+        if type(self) is cls or name in names:  # dataclasses' frozen rule, and message
             raise dataclasses.FrozenInstanceError(f"cannot assign to field {name!r}")
-        else:
-            object.__setattr__(self, name, value)  # a subclass's own attribute
+        object.__setattr__(self, name, value)  # a subclass's own attribute
 
     return _named(setattr_, cls, "__setattr__")
 
@@ -98,6 +160,18 @@ def _frozen_delattr_fn(cls: type, names: frozenset[str]) -> Callable[[Any, str],
         object.__delattr__(self, name)
 
     return _named(delattr_, cls, "__delattr__")
+
+
+def _uncompiled(cls: type, params: dict[str, Any]) -> bool:
+    """Whether ``cls`` can be made without compiling anything (see :func:`_process`)."""
+    if params.get("slots", False) or not params.get("init", True):
+        return False
+    import inspect
+
+    if any("InitVar" in str(a) for a in inspect.get_annotations(cls).values()):
+        return False  # not in robotd: dataclasses' __init__ passes them on
+    return all(_UNCOMPILED in base.__dict__ or not dataclasses.is_dataclass(base)
+               for base in cls.__mro__[1:])
 
 
 def _has_explicit_hash(cls: type) -> bool:
@@ -117,23 +191,24 @@ def _process(cls: type, params: dict[str, Any]) -> type:
     explicit_hash = _has_explicit_hash(cls)
     own_repr, own_eq = "__repr__" in cls.__dict__, "__eq__" in cls.__dict__
     frozen = params.get("frozen", False)
-    # Frozen without slots: the guard is a closure too (below), and dataclasses is asked for a
-    # mutable class, whose __init__ assigns through it.  Not with slots (the records built in
-    # the tick: their __init__ stays at C speed) nor under a base frozen the compiled way
-    # (dataclasses refuses to mix the two).
-    light = frozen and not params.get("slots", False) and all(
-        _LIGHT_FROZEN in base.__dict__ or not dataclasses.is_dataclass(base)
-        for base in cls.__mro__[1:])
-    if light:
-        params["frozen"] = False
+    # A record without slots is built now and then (a config, a save's result): its __init__
+    # and its frozen guard are closures too, and dataclasses compiles nothing.  With slots
+    # (the records built in the tick), dataclasses' compiled __init__ runs at C speed.  Not
+    # under a base compiled the other way (dataclasses refuses to mix frozen and not).
+    uncompiled = _uncompiled(cls, params)
+    own_doc = cls.__dict__.get("__doc__")
+    if uncompiled:
+        params.update(init=False, frozen=False)
     new_cls: type = dataclasses.dataclass(cls, repr=False, eq=False, **params)
     fields = dataclasses.fields(new_cls)
     methods: dict[str, Any] = {}
-    if light:
-        names = frozenset(f.name for f in fields)
-        methods["__setattr__"] = _frozen_setattr_fn(new_cls, names)
-        methods["__delattr__"] = _frozen_delattr_fn(new_cls, names)
-        methods[_LIGHT_FROZEN] = True
+    if uncompiled:
+        methods["__init__"] = _init_fn(new_cls, fields)
+        if frozen:
+            names = frozenset(f.name for f in fields)
+            methods["__setattr__"] = _frozen_setattr_fn(new_cls, names)
+            methods["__delattr__"] = _frozen_delattr_fn(new_cls, names)
+        methods[_UNCOMPILED] = True
     if want_repr and not own_repr:
         methods["__repr__"] = _repr_fn(new_cls, [f.name for f in fields if f.repr])
     if want_eq:
@@ -147,6 +222,10 @@ def _process(cls: type, params: dict[str, Any]) -> type:
                 methods["__hash__"] = None  # mutable and eq: unhashable, as dataclasses does
     for name, method in methods.items():
         setattr(new_cls, name, method)
+    if uncompiled and own_doc is None:  # dataclasses' doc from the signature, with ours
+        import inspect
+
+        new_cls.__doc__ = new_cls.__name__ + str(inspect.signature(new_cls))
     return new_cls
 
 

@@ -68,3 +68,20 @@ def test_python_m_robotd_and_version_do_not_import_cv2_or_numpy() -> None:
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             timeout=60, check=True)
     assert result.stdout.strip().splitlines() == [f"robotd {__version__}", "[]"]
+
+
+def _run_help(columns: int, monkeypatch: pytest.MonkeyPatch,
+              capsys: pytest.CaptureFixture[str]) -> list[str]:
+    monkeypatch.setenv("COLUMNS", str(columns))
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    return capsys.readouterr().out.splitlines()
+
+
+def test_help_fits_the_terminal_width(monkeypatch: pytest.MonkeyPatch,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    narrow = _run_help(60, monkeypatch, capsys)
+    wide = _run_help(160, monkeypatch, capsys)
+    assert max(len(line) for line in narrow) <= 60
+    assert max(len(line) for line in wide) > 80  # the width is used, not a fixed 80
+    assert len(narrow) > len(wide)

@@ -155,7 +155,7 @@ def test_the_guard_itself_sees_a_heavy_import(tmp_path: Path,
 
 # What the daemon's start does not need: type-annotation helpers, the key suggester of a
 # config error, the tables' transfer tools (docs/performance.md, start to READY=1).
-START_TRIMS = ("numpy.typing", "difflib", "robotd.persist.transfer", "robotd.persist.merge",
+START_TRIMS = ("numpy.typing", "difflib", "shutil", "robotd.curve", "robotd.persist.transfer", "robotd.persist.merge",
                "robotd.persist.diff", "robotd.persist.summary")
 
 

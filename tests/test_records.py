@@ -186,3 +186,54 @@ def test_a_subclass_compares_its_own_fields_and_those_it_inherits() -> None:
     assert Child(1, 2) != Child(1, 3)
     assert Child(1, 2) != Base(1)
     assert repr(Child(1, 2)).endswith("Child(a=1, b=2)")
+
+
+def _init_pair(params: dict[str, Any]) -> tuple[type, type]:
+    def body(decorate: Any) -> type:
+        class Plan:
+            name: str
+            gain: float = 1.0
+            rows: list[int] = field(default_factory=list)
+            cache: dict[str, int] = field(default_factory=dict, init=False)
+            note: str = field(default="-", init=False)
+            mode: str = field(default="learn", kw_only=True)
+
+            def __post_init__(self) -> None:
+                object.__setattr__(self, "cache", {"rows": len(self.rows)})
+
+        Plan.__qualname__ = "Plan"
+        return decorate(**params)(Plan)  # type: ignore[no-any-return]
+
+    return body(dataclasses.dataclass), body(_record)
+
+
+@pytest.mark.parametrize("params", [{"frozen": True}, {}], ids=str)
+def test_init_binds_and_refuses_arguments_as_dataclasses_does(params: dict[str, Any]) -> None:
+    import inspect
+
+    ref_cls, rec_cls = _init_pair(params)
+    assert str(inspect.signature(rec_cls)) == str(inspect.signature(ref_cls))
+    calls: list[tuple[tuple[Any, ...], dict[str, Any]]] = [
+        (("a",), {}), (("a", 2.0), {}), (("a", 2.0, [1, 2]), {}), ((), {"name": "b"}),
+        (("a",), {"mode": "run", "rows": [3]})]
+    for args, kwargs in calls:
+        ref, rec = ref_cls(*args, **kwargs), rec_cls(*args, **kwargs)
+        assert dataclasses.asdict(rec) == dataclasses.asdict(ref)
+        assert rec.note == ref.note == "-"
+    assert rec_cls("a").rows is not rec_cls("a").rows  # a fresh default from the factory
+    bad: list[tuple[tuple[Any, ...], dict[str, Any]]] = [
+        ((), {}), (("a", 1.0, [], "extra"), {}), (("a",), {"cache": {}}),
+        (("a",), {"colour": "red"}), (("a",), {"name": "b"}), (("a", 1.0, [], "run"), {})]
+    for args, kwargs in bad:
+        for cls in (ref_cls, rec_cls):
+            with pytest.raises(TypeError):
+                cls(*args, **kwargs)
+
+
+def test_a_required_field_after_a_default_is_refused_when_the_class_is_made() -> None:
+    for decorate in (dataclasses.dataclass, _record):
+        with pytest.raises(TypeError, match="non-default argument 'late' follows default"):
+            @decorate(frozen=True)
+            class Wrong:
+                early: int = 0
+                late: int  # type: ignore[misc]

@@ -127,15 +127,21 @@ class TableStore:
     # --- the state directory ---------------------------------------------------------------
 
     def check_writable(self) -> None:
-        """Create the state directory if needed and prove a file can be written and synced.
+        """Create the state directory if needed and prove a file can be written in it.
 
         Raises :class:`TableError` with the reason (read-only file system, permissions, not a
-        directory), so the daemon fails at start instead of at its first save.
+        directory), so the daemon fails at start instead of at its first save.  The probe is
+        not synced: an fsync costs tens of ms on a robot's SD card at every start, and a card
+        that cannot sync any more fails the first save, which keeps the tables on disk.
         """
         self._ensure_dir()
         probe = self.state_dir / ".robotd-write-test"
         try:
-            write_durably(probe, b"robotd")
+            fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o640)
+            try:
+                os.write(fd, b"robotd")
+            finally:
+                os.close(fd)
             probe.unlink()
         except OSError as exc:
             raise TableError(f"{self.state_dir}: the state directory is not writable: "
