@@ -20,7 +20,7 @@ FAULT_REPORT_INTERVAL_S = 10.0
 REPORTS_PER_INTERVAL = 2
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class FaultReport:
     """One line for the log and the ``event`` topic."""
 

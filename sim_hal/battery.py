@@ -13,7 +13,7 @@ from __future__ import annotations
 from robotd.records import record
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class BatteryParams:
     """The pack and its loads (defaults: ~75 min of driving at full speed, ~3 h idle)."""
 

@@ -15,7 +15,7 @@ import math
 from robotd.records import record
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class Rect:
     """An axis-aligned rectangle on the floor, metres."""
 
@@ -39,7 +39,7 @@ class Rect:
                 (self.x_max, self.y_max), (self.x_min, self.y_max))
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class Wall:
     """A wall: a solid rectangular prism standing on the floor."""
 
@@ -48,7 +48,7 @@ class Wall:
     height_m: float
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class Panel:
     """A coloured panel fixed on the face of a wall (seen only from the wall's side it faces).
 
@@ -66,7 +66,7 @@ class Panel:
     z_max_m: float
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class StartPose:
     """Where an episode starts: the robot's pose and the box's pose (headings in degrees)."""
 

@@ -17,7 +17,7 @@ if TYPE_CHECKING:
     import numpy as np
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class Lighting:
     """One episode's light (the defaults are the neutral light of ``lighting=0``)."""
 

@@ -49,7 +49,7 @@ DOCK_PANEL_BGR: Colour = (50.0, 170.0, 40.0)
 BOX_BGR: Colour = (40.0, 62.0, 212.0)
 
 
-@record(slots=True)
+@record
 class Face:
     """A planar convex polygon: vertex indices (counter-clockwise seen from outside), normal."""
 
@@ -60,7 +60,7 @@ class Face:
     decals: list[Face] = field(default_factory=list)
 
 
-@record(slots=True)
+@record
 class Prism:
     """A convex solid on the floor: its faces and its footprint (counter-clockwise)."""
 
@@ -69,7 +69,7 @@ class Prism:
     footprint: list[tuple[float, float]]
 
 
-@record(slots=True)
+@record
 class Mesh:
     """The static scene: one vertex list and the polygons over it."""
 

@@ -63,7 +63,7 @@ def _near(x: float, y: float, reach_m: float) -> tuple[Rect, ...]:
     return tuple(found)
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class PhysicsParams:
     """The bodies and the floor."""
 

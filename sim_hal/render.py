@@ -50,7 +50,7 @@ if TYPE_CHECKING:  # annotations only: numpy.typing costs ~4 ms at start
     Image = npt.NDArray[np.uint8]
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class RenderParams:
     """The sensor: noise level (digital numbers, std) and the noise bank's slack."""
 

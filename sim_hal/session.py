@@ -22,7 +22,7 @@ from robotd.records import record
 from sim_hal.world import SceneState, World, WorldParams
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class SessionParams:
     """The session's settings besides the world's."""
 

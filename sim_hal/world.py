@@ -75,7 +75,7 @@ from sim_hal.options import option_start as _option_start
 from sim_hal.physics import Physics, PhysicsParams
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class WorldParams:
     """Everything fixed about a world across its episodes."""
 
@@ -104,7 +104,7 @@ class WorldParams:
             raise ValueError("camera_height_m must be in (0, 2)")
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class Pose2D:
     """A pose on the floor: metres and radians (``heading_deg`` for people)."""
 

@@ -43,7 +43,7 @@ from robotd.records import record
 FilterFn = Callable[[Percept], float]
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class PerceptionFilter:
     """A named stimulus and the value at which it releases."""
 

@@ -14,7 +14,7 @@ from robotd.config import ActionsConfig
 from robotd.records import record
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class Primitive:
     """One primitive motor action."""
 

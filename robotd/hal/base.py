@@ -145,7 +145,7 @@ class Camera(Device):
 # --- Pan/tilt head ------------------------------------------------------------------------
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class PanTiltLimits:
     """Mechanical range of the head, degrees (pan positive to the left, tilt positive up)."""
 

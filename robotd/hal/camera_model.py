@@ -16,7 +16,7 @@ import math
 from robotd.records import record
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class PinholeCamera:
     """An ideal pinhole camera with square pixels, given by its size and horizontal FOV."""
 

@@ -11,6 +11,7 @@ firmware emulator (``sim_hal.firmware``) both speak through it, so they cannot d
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import struct
 
@@ -154,7 +155,7 @@ class RawFrame:
     payload: bytes
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class BadFrame:
     """A run of bytes between delimiters that is not a valid frame, and why."""
 
@@ -291,7 +292,7 @@ class SetPanTilt:
         return cls(*_unpack(_PANTILT, payload, "SET_PANTILT"))
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class SetStream:
     """Status stream period, ms; 0 turns the stream off."""
 
@@ -324,7 +325,7 @@ class Ack:
         return cls(*_unpack(_ACK, payload, "ACK"))
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class Pong:
     """The reply to PING: protocol and firmware versions and the board's motor watchdog."""
 
@@ -402,5 +403,5 @@ def describe(frame: RawFrame) -> str:
         message = decoder.unpack(frame.payload)
     except ProtocolError as exc:
         return f"{name} seq={frame.seq} undecodable: {exc}"
-    fields = " ".join(f"{k}={getattr(message, k)}" for k in message.__slots__)
+    fields = " ".join(f"{f.name}={getattr(message, f.name)}" for f in dataclasses.fields(message))
     return f"{name} seq={frame.seq} {fields}"

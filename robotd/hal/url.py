@@ -10,7 +10,7 @@ from robotd.errors import HalError
 from robotd.records import record
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class HalUrl:
     """A parsed HAL URL with typed, validated access to its query parameters."""
 

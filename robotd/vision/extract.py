@@ -53,7 +53,7 @@ _COMPACT = 0.6
 _BORDER_CONFIDENCE = 0.1
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class _ColourRange:
     """An object's HSV range as inRange bounds (two pairs when the hue wraps), and its shape."""
 

@@ -23,7 +23,7 @@ from robotd.records import record
 _MIN_SLOPE = 0.02
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class HeadGeometry:
     """The camera model plus where the camera is on the robot."""
 

@@ -38,7 +38,7 @@ UNKNOWN = "unknown"
 PAPER_SYMBOLS = {"box": "gamma", "goal": "delta"}
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class BearingStates:
     """The sectors of the circle that name an object's bearing."""
 
@@ -78,7 +78,7 @@ class BearingStates:
         return -outer[k + 1], -outer[k]
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class DistanceBands:
     """Named distance bands (``touching``, ``near``, ``far``)."""
 
@@ -99,7 +99,7 @@ class DistanceBands:
         return self.band_names
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class StateVariable:
     """One discrete variable: its name and its values (plus ``unknown``)."""
 
@@ -112,7 +112,7 @@ class StateVariable:
         return len(self.values)
 
 
-@record(frozen=True, slots=True)
+@record(frozen=True)
 class StateSpace:
     """The discrete variables the logical sensors output, for the tables' signature."""
 

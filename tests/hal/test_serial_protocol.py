@@ -135,3 +135,5 @@ def test_describe_reads_frames_for_the_trace() -> None:
     assert p.describe(p.RawFrame(0x42, 1, b"\x01")) == "type=0x42 seq=1 payload=01"
     assert "undecodable" in p.describe(p.RawFrame(p.MsgType.ACK, 1, b""))
     assert p.describe(p.RawFrame(p.MsgType.PING, 7, b"")) == "PING seq=7"
+    pong = p.RawFrame(p.MsgType.PONG, 8, p.Pong(1, 3, 300).pack())
+    assert p.describe(pong) == "PONG seq=8 protocol_version=1 firmware_version=3 watchdog_ms=300"
