@@ -154,9 +154,10 @@ def test_the_guard_itself_sees_a_heavy_import(tmp_path: Path,
 
 
 # What the daemon's start does not need: type-annotation helpers, the key suggester of a
-# config error, the tables' transfer tools (docs/performance.md, start to READY=1).
-START_TRIMS = ("numpy.typing", "difflib", "shutil", "robotd.curve", "robotd.persist.transfer", "robotd.persist.merge",
-               "robotd.persist.diff", "robotd.persist.summary")
+# config error, argparse's terminal-width helper (shutil), CURVE's keys (robotd.curve, only
+# for a CURVE socket), the tables' transfer tools (docs/performance.md, start to READY=1).
+START_TRIMS = ("numpy.typing", "difflib", "shutil", "robotd.curve", "robotd.persist.transfer",
+               "robotd.persist.merge", "robotd.persist.diff", "robotd.persist.summary")
 
 
 def test_the_daemon_starts_without_the_modules_only_tools_need(
