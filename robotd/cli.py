@@ -289,15 +289,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``robotd`` console script and of ``python -m robotd``."""
     argv = list(sys.argv[1:] if argv is None else argv)
     command = argv[0] if argv and argv[0] in _COMMANDS else None
-    if command == "run":
-        # What the daemon allocates before READY=1 (modules, its tables) lives as long as it
-        # does: the cyclic collector would only walk it again and again (~70 young collections,
-        # ~20 ms here, 10-15x that on the robot).  Daemon.setup freezes it and re-enables.
-        gc.disable()
+    if command == "run" and "numpy" not in sys.modules:
         # OpenBLAS starts a thread per core at numpy's import, and they spin waiting for work:
         # the daemon's products are small (the polar grid's few hundred cells, never worth a
         # thread) and the spinning took a core from the start and from the tick's own threads.
-        # (Set before numpy's import; the robot's one core has no BLAS threads anyway.  An
+        # (Only before numpy's import, where it has an effect: not for a caller in a process
+        # that has numpy already.  The robot's one core has no BLAS threads anyway.  An
         # operator's value wins.)
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = build_parser(command)
@@ -306,6 +303,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if handler is None:
         parser.print_help(sys.stderr)
         return 2
+    collecting = gc.isenabled()
+    if command == "run":
+        # What the daemon allocates before READY=1 (modules, its tables) lives as long as it
+        # does: the cyclic collector would only walk it again and again (~70 young collections,
+        # ~20 ms here, 10-15x that on the robot).  Daemon.setup freezes it and re-enables
+        # the collector; the `finally` below does if the start fails before.
+        gc.disable()
     try:
         return handler(args)
     except RobotdError as exc:
@@ -326,6 +330,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"robotd: internal error: {type(exc).__name__}: {exc} "
               "(run with ROBOTD_DEBUG=1 for the traceback)", file=sys.stderr)
         return 1
+    finally:
+        if collecting:
+            gc.enable()
 
 
 if __name__ == "__main__":

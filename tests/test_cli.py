@@ -85,3 +85,11 @@ def test_help_fits_the_terminal_width(monkeypatch: pytest.MonkeyPatch,
     assert max(len(line) for line in narrow) <= 60
     assert max(len(line) for line in wide) > 80  # the width is used, not a fixed 80
     assert len(narrow) > len(wide)
+
+
+def test_a_run_that_fails_to_start_leaves_the_collector_as_it_was(tmp_path) -> None:
+    import gc
+
+    assert gc.isenabled()
+    assert main(["run", "--config", str(tmp_path / "missing.toml")]) != 0
+    assert gc.isenabled()  # `robotd run` turns it off for its start only
