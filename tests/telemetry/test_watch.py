@@ -26,9 +26,17 @@ from tlm_helpers import make_publisher
 PROCESS_TIMEOUT_S = 60.0  # generous: a loaded CI machine starts Python slowly
 
 
+# `python -m robotd`, with SIGINT at Python's default as a foreground job has it: a shell that
+# runs the suite in the background (`make test &`) starts it with SIGINT ignored, the children
+# inherit that and Python keeps it, and the Ctrl-C tests below would wait for nothing.
+_FOREGROUND_ROBOTD = ("import runpy, signal; "
+                      "signal.signal(signal.SIGINT, signal.default_int_handler); "
+                      "runpy.run_module('robotd', run_name='__main__', alter_sys=True)")
+
+
 def robotd(*args: str, **kwargs) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "robotd", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kwargs)
+    return subprocess.Popen([sys.executable, "-c", _FOREGROUND_ROBOTD, *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
 
 
 def publish_until_done(proc: subprocess.Popen, publishers, clock: SimClock,
