@@ -1,17 +1,23 @@
-"""``record``: :func:`dataclasses.dataclass`, with three of its methods made without compiling.
+"""``record``: :func:`dataclasses.dataclass`, making the same classes with less compiling.
 
 Python 3.11's ``dataclass`` writes the source of six methods for a frozen class (``__init__``,
 ``__repr__``, ``__eq__``, ``__hash__``, ``__setattr__``, ``__delattr__``) and compiles each with
-``exec``: ~0.8 ms a class here, 10-15x that on the robot's core.  robotd defines ~70 of them
-before it can say READY=1, so that was ~45 ms of a ~260 ms start (``python -X importtime``;
-``robotd bench --only ready`` measures the start).  ``record`` takes the same arguments and
-makes the same class, except that ``__repr__``, ``__eq__`` and ``__hash__`` are closures over
-the class's fields (their values read with one :func:`operator.attrgetter`, as fast as the
-compiled ones): the same behaviour, at about 60 % of the cost.  ``dataclasses.fields``,
-``replace``, ``asdict`` and type checkers see an ordinary dataclass (mypy is shown
-``dataclasses.dataclass`` itself).
+``exec``: ~0.8 ms a class here, 10-15x that on the robot's core.  robotd makes ~70 of them
+before it can say READY=1: 42-56 ms of its start (``robotd bench --only ready`` measures the
+start; docs/performance.md says how the rest was found).  ``record`` takes the same arguments
+and makes the same class, except that
 
-Python 3.13's ``dataclass`` compiles one function a class; with it, this module can go.
+* ``__repr__``, ``__eq__`` and ``__hash__`` are closures over the class's fields, their values
+  read with one :func:`operator.attrgetter` (as fast as the compiled ones);
+* a record without slots (one built now and then: a config, a save's result) also gets its
+  ``__init__`` (arguments bound by an :class:`inspect.Signature`, ~10 us a call) and its
+  frozen guard as closures: nothing is compiled.  A record with slots keeps dataclasses'
+  compiled ``__init__`` (~0.6 us): slots are for the records built every tick.
+
+``dataclasses.fields``, ``replace``, ``asdict``, pickling and type checkers see an ordinary
+dataclass (mypy is shown ``dataclasses.dataclass`` itself).  tests/test_records.py checks the
+behaviour side by side with ``dataclasses.dataclass``.  Python 3.13's ``dataclass`` compiles
+one function a class; with it, this module can go.
 """
 
 from __future__ import annotations
@@ -75,7 +81,8 @@ def _hash_fn(cls: type, names: list[str]) -> Callable[[Any], int]:
     return _named(hash_, cls, "__hash__")
 
 
-_UNCOMPILED = "__record_uncompiled__"  # in the class of a record made without compiling
+#: in the class of a record made without compiling: whether it is frozen
+_UNCOMPILED = "__record_uncompiled__"
 
 
 def _init_fn(cls: type, fields: tuple[dataclasses.Field[Any], ...]) -> Callable[..., None]:
@@ -163,15 +170,30 @@ def _frozen_delattr_fn(cls: type, names: frozenset[str]) -> Callable[[Any, str],
 
 
 def _uncompiled(cls: type, params: dict[str, Any]) -> bool:
-    """Whether ``cls`` can be made without compiling anything (see :func:`_process`)."""
-    if params.get("slots", False) or not params.get("init", True):
+    """Whether ``cls`` can be made without compiling anything (see :func:`_process`).
+
+    Under records made so, a subclass is made so too (without slots); dataclasses, asked for
+    mutable classes there, cannot see a frozen record under a mutable one or the other way
+    round, so those raise its TypeError here.  A frozen record with slots cannot subclass one
+    made so (dataclasses would see a mutable base).
+    """
+    frozen, slots = params.get("frozen", False), params.get("slots", False)
+    bases = [base for base in cls.__mro__[1:] if dataclasses.is_dataclass(base)]
+    uncompiled_bases = [base for base in bases if _UNCOMPILED in base.__dict__]
+    for base in uncompiled_bases:
+        if base.__dict__[_UNCOMPILED] != frozen:
+            raise TypeError(f"cannot inherit {'' if frozen else 'non-'}frozen dataclass "
+                            f"{cls.__qualname__} from a {'non-' if frozen else ''}frozen one "
+                            f"({base.__qualname__})")
+    if uncompiled_bases and frozen and (slots or len(uncompiled_bases) != len(bases)):
+        raise TypeError(f"record {cls.__qualname__}: a frozen record with slots, or under "
+                        "another dataclass too, cannot subclass a frozen record without slots "
+                        f"({uncompiled_bases[0].__qualname__})")
+    if slots or not params.get("init", True) or len(uncompiled_bases) != len(bases):
         return False
     import inspect
 
-    if any("InitVar" in str(a) for a in inspect.get_annotations(cls).values()):
-        return False  # not in robotd: dataclasses' __init__ passes them on
-    return all(_UNCOMPILED in base.__dict__ or not dataclasses.is_dataclass(base)
-               for base in cls.__mro__[1:])
+    return not any("InitVar" in str(a) for a in inspect.get_annotations(cls).values())
 
 
 def _has_explicit_hash(cls: type) -> bool:
@@ -208,7 +230,7 @@ def _process(cls: type, params: dict[str, Any]) -> type:
             names = frozenset(f.name for f in fields)
             methods["__setattr__"] = _frozen_setattr_fn(new_cls, names)
             methods["__delattr__"] = _frozen_delattr_fn(new_cls, names)
-        methods[_UNCOMPILED] = True
+        methods[_UNCOMPILED] = frozen  # (what subclasses are checked against)
     if want_repr and not own_repr:
         methods["__repr__"] = _repr_fn(new_cls, [f.name for f in fields if f.repr])
     if want_eq:

@@ -237,3 +237,34 @@ def test_a_required_field_after_a_default_is_refused_when_the_class_is_made() ->
             class Wrong:
                 early: int = 0
                 late: int  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("base_frozen", [True, False])
+def test_frozen_and_mutable_do_not_mix_in_a_hierarchy_as_in_dataclasses(
+        base_frozen: bool) -> None:
+    for decorate in (dataclasses.dataclass, _record):
+        @decorate(frozen=base_frozen)
+        class Base:
+            a: int = 0
+
+        with pytest.raises(TypeError, match="cannot inherit"):
+            @decorate(frozen=not base_frozen)
+            class Child(Base):
+                b: int = 0
+
+
+def test_a_frozen_record_with_slots_under_one_without_is_refused_clearly() -> None:
+    @_record(frozen=True)
+    class Base:
+        a: int = 0
+
+    with pytest.raises(TypeError, match="cannot subclass a frozen record without slots"):
+        @_record(frozen=True, slots=True)
+        class Child(Base):
+            b: int = 0
+
+    @_record(frozen=True)
+    class Plain(Base):
+        b: int = 1
+
+    assert Plain(2).b == 1 and Plain(2, 3) == Plain(2, 3)
