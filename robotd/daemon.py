@@ -63,8 +63,11 @@ class Daemon:
     def __init__(self, config: Config, *, clock: Clock | None = None,
                  max_ticks: int | None = None, notifier: Notifier | None = None,
                  config_path: str | None = None,
-                 overrides: Mapping[str, Mapping[str, Any]] | None = None) -> None:
+                 overrides: Mapping[str, Mapping[str, Any]] | None = None,
+                 collector_on_at_ready: bool = False) -> None:
         self.config = config
+        #: turn the cyclic collector on at READY=1 (`robotd run` starts with it off)
+        self._collector_on_at_ready = collector_on_at_ready
         self.clock: Clock = clock or RealClock()
         self.max_ticks = max_ticks
         self.notifier = notifier or Notifier()
@@ -145,9 +148,9 @@ class Daemon:
         # What is alive now (modules, the loaded tables: ~80k objects) lives as long as the
         # daemon: out of the cyclic collector's way, a full collection in the tick is ~10x
         # shorter.  (Reference counting still frees what is dropped, e.g. replaced tables.)
-        # `robotd run` started with the collector off (robotd.cli): from here it runs.
         gc.freeze()
-        gc.enable()
+        if self._collector_on_at_ready:  # `robotd run` started with it off (robotd.cli)
+            gc.enable()
         self._episode_start_s = self.clock.monotonic()
         self._ready = True
         self.notifier.ready(self._status_line())
@@ -704,7 +707,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     config_path = args.config or (str(DEFAULT_CONFIG_PATH) if DEFAULT_CONFIG_PATH.exists()
                                   else None)
     daemon = Daemon(config, clock=clock, max_ticks=args.ticks, config_path=config_path,
-                    overrides=command_line_overrides(args))
+                    overrides=command_line_overrides(args),
+                    collector_on_at_ready=not gc.isenabled())
     daemon.install_signal_handlers()
     try:
         daemon.setup()

@@ -93,3 +93,28 @@ def test_a_run_that_fails_to_start_leaves_the_collector_as_it_was(tmp_path) -> N
     assert gc.isenabled()
     assert main(["run", "--config", str(tmp_path / "missing.toml")]) != 0
     assert gc.isenabled()  # `robotd run` turns it off for its start only
+
+
+def test_robotd_run_ticks_with_the_collector_on(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import gc
+
+    from robotd import daemon as daemon_module
+
+    seen: list[bool] = []
+    setup, tick = daemon_module.Daemon.setup, daemon_module.Daemon.tick
+
+    def recording_setup(self: daemon_module.Daemon) -> None:
+        seen.append(gc.isenabled())  # the start: off
+        setup(self)
+
+    def recording_tick(self: daemon_module.Daemon) -> None:
+        seen.append(gc.isenabled())  # every tick: on
+        tick(self)
+
+    monkeypatch.setattr(daemon_module.Daemon, "setup", recording_setup)
+    monkeypatch.setattr(daemon_module.Daemon, "tick", recording_tick)
+    assert main(["run", "--hal", "sim://pbig", "--fast", "--ticks", "3", "--state-dir",
+                 str(tmp_path / "state"), "--telemetry", "tcp://127.0.0.1:*", "--control",
+                 "tcp://127.0.0.1:*", "--log-level", "warning"]) == 0
+    assert seen[0] is False and len(seen) >= 4 and all(seen[1:])
+    assert gc.isenabled()
