@@ -307,8 +307,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if command == "run":
         # What the daemon allocates before READY=1 (modules, its tables) lives as long as it
         # does: the cyclic collector would only walk it again and again (~70 young collections,
-        # ~20 ms here, 10-15x that on the robot).  Daemon.setup freezes it and re-enables
-        # the collector; the `finally` below does if the start fails before.
+        # ~20 ms here, 10-15x that on the robot).  Daemon.setup freezes it and turns the
+        # collector back on if it was on before (the `finally` below, if the start fails).
+        args.collector_on_at_ready = collecting
         gc.disable()
     try:
         return handler(args)

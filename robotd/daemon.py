@@ -708,7 +708,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                                   else None)
     daemon = Daemon(config, clock=clock, max_ticks=args.ticks, config_path=config_path,
                     overrides=command_line_overrides(args),
-                    collector_on_at_ready=not gc.isenabled())
+                    collector_on_at_ready=getattr(args, "collector_on_at_ready", False))
     daemon.install_signal_handlers()
     try:
         daemon.setup()

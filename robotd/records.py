@@ -22,6 +22,8 @@ one function a class; with it, this module can go.
 
 from __future__ import annotations
 
+import abc
+import copy
 import dataclasses
 import operator
 import reprlib
@@ -47,6 +49,7 @@ def _values_of(names: list[str]) -> _Values:
 def _named(function: _F, cls: type, name: str) -> _F:
     function.__name__ = name
     function.__qualname__ = f"{cls.__qualname__}.{name}"
+    function.__module__ = cls.__module__  # (pickle finds it as cls's own)
     return function
 
 
@@ -79,10 +82,6 @@ def _hash_fn(cls: type, names: list[str]) -> Callable[[Any], int]:
         return hash(values(self))
 
     return _named(hash_, cls, "__hash__")
-
-
-#: in the class of a record made without compiling: whether it is frozen
-_UNCOMPILED = "__record_uncompiled__"
 
 
 def _init_fn(cls: type, fields: tuple[dataclasses.Field[Any], ...]) -> Callable[..., None]:
@@ -122,8 +121,13 @@ def _init_fn(cls: type, fields: tuple[dataclasses.Field[Any], ...]) -> Callable[
     setter = object.__setattr__  # past a frozen record's guard, as dataclasses' frozen init
     missing = dataclasses.MISSING
 
+    where = f"{cls.__qualname__}.__init__()"
+
     def init(self: Any, /, *args: Any, **kwargs: Any) -> None:
-        given = signature.bind(*args, **kwargs).arguments
+        try:
+            given = signature.bind(*args, **kwargs).arguments
+        except TypeError as exc:  # which class, as Python's own message says
+            raise TypeError(f"{where}: {exc}") from None
         for name, in_init, default, factory in specs:
             if in_init and name in given:
                 value = given[name]
@@ -137,9 +141,13 @@ def _init_fn(cls: type, fields: tuple[dataclasses.Field[Any], ...]) -> Callable[
         if post_init:
             self.__post_init__()
 
+    # dataclasses' name for self when a field is called "self"
+    self_name = "__dataclass_self__" if "self" in signature.parameters else "self"
     init.__signature__ = signature.replace(  # type: ignore[attr-defined]
-        parameters=[inspect.Parameter("self", inspect.Parameter.POSITIONAL_ONLY),
+        parameters=[inspect.Parameter(self_name, inspect.Parameter.POSITIONAL_ONLY),
                     *signature.parameters.values()])
+    init.__annotations__ = {**{p.name: p.annotation for p in signature.parameters.values()},
+                            "return": None}
     return _named(init, cls, "__init__")
 
 
@@ -172,28 +180,42 @@ def _frozen_delattr_fn(cls: type, names: frozenset[str]) -> Callable[[Any, str],
 def _uncompiled(cls: type, params: dict[str, Any]) -> bool:
     """Whether ``cls`` can be made without compiling anything (see :func:`_process`).
 
-    Under records made so, a subclass is made so too (without slots); dataclasses, asked for
-    mutable classes there, cannot see a frozen record under a mutable one or the other way
-    round, so those raise its TypeError here.  A frozen record with slots cannot subclass one
-    made so (dataclasses would see a mutable base).
+    Only a class of its own (no dataclass among its bases: under one, dataclasses checks and
+    builds the hierarchy itself), without slots, that leaves ``__init__`` and attribute
+    setting to the decorator, with no ``InitVar``.
     """
-    frozen, slots = params.get("frozen", False), params.get("slots", False)
-    bases = [base for base in cls.__mro__[1:] if dataclasses.is_dataclass(base)]
-    uncompiled_bases = [base for base in bases if _UNCOMPILED in base.__dict__]
-    for base in uncompiled_bases:
-        if base.__dict__[_UNCOMPILED] != frozen:
-            raise TypeError(f"cannot inherit {'' if frozen else 'non-'}frozen dataclass "
-                            f"{cls.__qualname__} from a {'non-' if frozen else ''}frozen one "
-                            f"({base.__qualname__})")
-    if uncompiled_bases and frozen and (slots or len(uncompiled_bases) != len(bases)):
-        raise TypeError(f"record {cls.__qualname__}: a frozen record with slots, or under "
-                        "another dataclass too, cannot subclass a frozen record without slots "
-                        f"({uncompiled_bases[0].__qualname__})")
-    if slots or not params.get("init", True) or len(uncompiled_bases) != len(bases):
+    if params.get("slots", False) or not params.get("init", True):
         return False
+    if any(dataclasses.is_dataclass(base) for base in cls.__mro__[1:]):
+        return False
+    if any(name in cls.__dict__ for name in ("__init__", "__setattr__", "__delattr__")):
+        return False  # dataclasses keeps the class's __init__, refuses a frozen one's setattr
+    if any("__setattr__" in base.__dict__ for base in cls.__mro__[1:-1]):
+        return False  # a mixin's __setattr__: dataclasses' __init__ goes through it
+    return not any(_is_init_var(annotation, cls) for annotation in _annotations(cls))
+
+
+def _annotations(cls: type) -> list[Any]:
     import inspect
 
-    return not any("InitVar" in str(a) for a in inspect.get_annotations(cls).values())
+    return list(inspect.get_annotations(cls).values())
+
+
+def _is_init_var(annotation: Any, cls: type) -> bool:
+    """An ``InitVar`` annotation, also as a string and under another name (as dataclasses)."""
+    if annotation is dataclasses.InitVar or isinstance(annotation, dataclasses.InitVar):
+        return True
+    if not isinstance(annotation, str):
+        return False
+    import sys
+
+    head = annotation.split("[", 1)[0].strip()
+    module, _, name = head.rpartition(".")
+    namespace = sys.modules.get(cls.__module__).__dict__ if cls.__module__ in sys.modules else {}
+    if module:
+        owner = namespace.get(module)
+        return getattr(owner, name, None) is dataclasses.InitVar or name == "InitVar"
+    return namespace.get(name) is dataclasses.InitVar or name == "InitVar"
 
 
 def _has_explicit_hash(cls: type) -> bool:
@@ -219,6 +241,7 @@ def _process(cls: type, params: dict[str, Any]) -> type:
     # under a base compiled the other way (dataclasses refuses to mix frozen and not).
     uncompiled = _uncompiled(cls, params)
     own_doc = cls.__dict__.get("__doc__")
+    init_wanted = params.get("init", True)
     if uncompiled:
         params.update(init=False, frozen=False)
     new_cls: type = dataclasses.dataclass(cls, repr=False, eq=False, **params)
@@ -230,7 +253,6 @@ def _process(cls: type, params: dict[str, Any]) -> type:
             names = frozenset(f.name for f in fields)
             methods["__setattr__"] = _frozen_setattr_fn(new_cls, names)
             methods["__delattr__"] = _frozen_delattr_fn(new_cls, names)
-        methods[_UNCOMPILED] = frozen  # (what subclasses are checked against)
     if want_repr and not own_repr:
         methods["__repr__"] = _repr_fn(new_cls, [f.name for f in fields if f.repr])
     if want_eq:
@@ -244,10 +266,18 @@ def _process(cls: type, params: dict[str, Any]) -> type:
                 methods["__hash__"] = None  # mutable and eq: unhashable, as dataclasses does
     for name, method in methods.items():
         setattr(new_cls, name, method)
-    if uncompiled and own_doc is None:  # dataclasses' doc from the signature, with ours
+    # What dataclasses records of the class: what was asked, not what it was asked to make
+    # (a subclass, a dataclass of someone else's, is checked against these).
+    asked = copy.copy(new_cls.__dataclass_params__)  # type: ignore[attr-defined]
+    asked.init, asked.repr, asked.eq = init_wanted, want_repr, want_eq
+    asked.frozen = frozen
+    new_cls.__dataclass_params__ = asked  # type: ignore[attr-defined]
+    abc.update_abstractmethods(new_cls)  # as dataclasses, now that the methods are in
+    if uncompiled and not own_doc:  # dataclasses' doc from the signature, with ours
         import inspect
 
-        new_cls.__doc__ = new_cls.__name__ + str(inspect.signature(new_cls))
+        new_cls.__doc__ = (new_cls.__name__
+                           + str(inspect.signature(new_cls)).replace(" -> None", ""))
     return new_cls
 
 

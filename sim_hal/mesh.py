@@ -49,7 +49,7 @@ DOCK_PANEL_BGR: Colour = (50.0, 170.0, 40.0)
 BOX_BGR: Colour = (40.0, 62.0, 212.0)
 
 
-@record
+@record(slots=True)
 class Face:
     """A planar convex polygon: vertex indices (counter-clockwise seen from outside), normal."""
 

@@ -104,7 +104,7 @@ class WorldParams:
             raise ValueError("camera_height_m must be in (0, 2)")
 
 
-@record(frozen=True)
+@record(frozen=True, slots=True)
 class Pose2D:
     """A pose on the floor: metres and radians (``heading_deg`` for people)."""
 

@@ -118,3 +118,16 @@ def test_robotd_run_ticks_with_the_collector_on(tmp_path, monkeypatch: pytest.Mo
                  "tcp://127.0.0.1:*", "--log-level", "warning"]) == 0
     assert seen[0] is False and len(seen) >= 4 and all(seen[1:])
     assert gc.isenabled()
+
+
+def test_a_caller_that_runs_without_the_collector_keeps_it_off(tmp_path) -> None:
+    import gc
+
+    gc.disable()
+    try:
+        assert main(["run", "--hal", "sim://pbig", "--fast", "--ticks", "2", "--state-dir",
+                     str(tmp_path / "state"), "--telemetry", "tcp://127.0.0.1:*", "--control",
+                     "tcp://127.0.0.1:*", "--log-level", "warning"]) == 0
+        assert not gc.isenabled()  # not turned on at READY=1, nor after
+    finally:
+        gc.enable()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import pickle
+from dataclasses import InitVar as PassedOn
 from dataclasses import field
 from typing import Any
 
@@ -253,18 +254,111 @@ def test_frozen_and_mutable_do_not_mix_in_a_hierarchy_as_in_dataclasses(
                 b: int = 0
 
 
-def test_a_frozen_record_with_slots_under_one_without_is_refused_clearly() -> None:
+def test_subclasses_of_records_mix_as_dataclasses_do() -> None:
     @_record(frozen=True)
     class Base:
         a: int = 0
 
-    with pytest.raises(TypeError, match="cannot subclass a frozen record without slots"):
-        @_record(frozen=True, slots=True)
-        class Child(Base):
-            b: int = 0
+    @_record(frozen=True, slots=True)
+    class Slotted(Base):
+        b: int = 0
 
-    @_record(frozen=True)
-    class Plain(Base):
+    @dataclasses.dataclass(frozen=True)
+    class Theirs(Base):  # someone else's dataclass under a record
         b: int = 1
 
-    assert Plain(2).b == 1 and Plain(2, 3) == Plain(2, 3)
+    for cls in (Slotted, Theirs):
+        child = cls(2, 3)
+        assert (child.a, child.b) == (2, 3) and child == cls(2, 3) and child != cls(2, 4)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            child.a = 5
+    with pytest.raises(TypeError, match="cannot inherit non-frozen"):
+        @dataclasses.dataclass
+        class Mutable(Base):
+            b: int = 1
+    params = ("init", "repr", "eq", "order", "unsafe_hash", "frozen")
+    for kwargs in ({"frozen": True}, {}, {"frozen": True, "eq": False}, {"repr": False}):
+        ref_cls, rec_cls = _pair(kwargs)
+        assert ([getattr(rec_cls.__dataclass_params__, n) for n in params]
+                == [getattr(ref_cls.__dataclass_params__, n) for n in params])
+
+
+def test_the_class_bodys_own_init_and_setattr_are_kept_or_refused_as_dataclasses_does() -> None:
+    for decorate in (dataclasses.dataclass, _record):
+        @decorate(frozen=True)
+        class Scaled:
+            x: int
+
+            def __init__(self, v: int) -> None:
+                object.__setattr__(self, "x", v * 10)
+
+        assert Scaled(2).x == 20
+
+        @decorate
+        class Absolute:
+            x: int
+
+            def __setattr__(self, name: str, value: int) -> None:
+                object.__setattr__(self, name, abs(value))
+
+        assert Absolute(-3).x == 3
+        with pytest.raises(TypeError, match="Cannot overwrite attribute __setattr__"):
+            @decorate(frozen=True)
+            class Guarded:
+                x: int
+
+                def __setattr__(self, name: str, value: int) -> None:
+                    raise AttributeError(name)
+
+
+def _scaled(decorate: Any) -> Any:
+    @decorate(frozen=True)
+    class Scaled:
+        x: int
+        scale: PassedOn[int] = 1  # a string annotation (this module's __future__ import), aliased
+
+        def __post_init__(self, scale: int) -> None:
+            object.__setattr__(self, "x", self.x * scale)
+
+    return Scaled
+
+
+def test_an_init_var_under_another_name_is_passed_to_post_init() -> None:
+    for decorate in (dataclasses.dataclass, _record):
+        scaled = _scaled(decorate)
+        assert scaled(2, 10).x == 20
+        assert [f.name for f in dataclasses.fields(scaled)] == ["x"]
+
+
+def test_introspection_and_errors_name_the_class() -> None:
+    import abc
+    import inspect
+    import typing
+
+    ref_cls, rec_cls = _init_pair({"frozen": True})
+    assert rec_cls.__init__.__module__ == __name__
+    assert typing.get_type_hints(rec_cls.__init__, localns={"Any": Any}) == typing.get_type_hints(
+        ref_cls.__init__, localns={"Any": Any})
+    with pytest.raises(TypeError, match=r"Plan\.__init__\(\)"):
+        rec_cls()
+
+    for decorate in (dataclasses.dataclass, _record):
+        @decorate(frozen=True)
+        class Undocumented:
+            self: int  # a field called self, as dataclasses allows
+            other: list[int] = field(default_factory=list)
+
+        assert Undocumented(1).self == 1
+        assert Undocumented.__doc__ == "Undocumented(self: 'int', other: 'list[int]' = <factory>)"
+        assert str(inspect.signature(Undocumented)) == (
+            "(self: 'int', other: 'list[int]' = <factory>) -> None")
+
+        class Comparable(abc.ABC):  # noqa: PLW1641 (the records below hash)
+            @abc.abstractmethod
+            def __eq__(self, other: object) -> bool: ...
+
+        @decorate(frozen=True)
+        class Concrete(Comparable):
+            x: int
+
+        assert Concrete(1) == Concrete(1)  # the record's __eq__ makes it concrete

@@ -155,7 +155,7 @@ class RawFrame:
     payload: bytes
 
 
-@record(frozen=True)
+@record(frozen=True, slots=True)
 class BadFrame:
     """A run of bytes between delimiters that is not a valid frame, and why."""
 
