@@ -250,8 +250,12 @@ def _result(times: dict[str, list[float]], stops: list[float], sim_s: float) -> 
 
 
 def run(quick: bool = False, progress: Progress | None = None) -> dict[str, Any]:
-    """The READY=1 section: 3 repeats with ``quick``, else 9."""
-    return measure(3 if quick else 9, progress=progress)
+    """The READY=1 section: 3 repeats with ``quick``, else 15.
+
+    (15, not 9: on a shared machine the median of 9 moved by ±10 % between runs of one
+    commit, the width of the target's margin.)
+    """
+    return measure(3 if quick else 15, progress=progress)
 
 
 def format_table(result: dict[str, Any]) -> str:

@@ -100,7 +100,7 @@ SECTIONS: tuple[Section, ...] = (
     Section("realtime", "CPU share and peak RSS of robotd run in real time",
             "robotd.bench.realtime", 18, 70),
     Section("growth", "RSS and tables over 100k fast ticks", "robotd.bench.growth", 20, 300),
-    Section("ready", "start to READY=1 vs bare imports", "robotd.bench.ready", 5, 25),
+    Section("ready", "start to READY=1 vs bare imports", "robotd.bench.ready", 5, 35),
 )
 #: other names people use for a section
 ALIASES = {"cpu": "realtime", "memory": "realtime", "rss": "realtime", "startup": "ready",
