@@ -10,9 +10,9 @@ and makes the same class, except that
 * ``__repr__``, ``__eq__`` and ``__hash__`` are closures over the class's fields, their values
   read with one :func:`operator.attrgetter` (as fast as the compiled ones);
 * a record without slots (one built now and then: a config, a save's result) also gets its
-  ``__init__`` (arguments bound by an :class:`inspect.Signature`, ~10 us a call) and its
+  ``__init__`` (arguments bound by an :class:`inspect.Signature`, 4-7 us a call) and its
   frozen guard as closures: nothing is compiled.  A record with slots keeps dataclasses'
-  compiled ``__init__`` (~0.6 us): slots are for the records built every tick.
+  compiled ``__init__`` (~1 us): slots are for the records built every tick.
 
 ``dataclasses.fields``, ``replace``, ``asdict``, pickling and type checkers see an ordinary
 dataclass (mypy is shown ``dataclasses.dataclass`` itself).  tests/test_records.py checks the
@@ -87,8 +87,8 @@ def _hash_fn(cls: type, names: list[str]) -> Callable[[Any], int]:
 def _init_fn(cls: type, fields: tuple[dataclasses.Field[Any], ...]) -> Callable[..., None]:
     """The ``__init__`` dataclasses would write, its arguments bound by a signature.
 
-    ~10 us a call instead of ~1 us: for the records built now and then (a config, a save's
-    result), not in the tick.
+    4-7 us a call instead of ~1 us (five fields, timeit): for the records built now and then
+    (a config, a save's result), not in the tick.
     """
     import inspect  # dataclasses imported it already
 
@@ -192,13 +192,9 @@ def _uncompiled(cls: type, params: dict[str, Any]) -> bool:
         return False  # dataclasses keeps the class's __init__, refuses a frozen one's setattr
     if any("__setattr__" in base.__dict__ for base in cls.__mro__[1:-1]):
         return False  # a mixin's __setattr__: dataclasses' __init__ goes through it
-    return not any(_is_init_var(annotation, cls) for annotation in _annotations(cls))
-
-
-def _annotations(cls: type) -> list[Any]:
     import inspect
 
-    return list(inspect.get_annotations(cls).values())
+    return not any(_is_init_var(a, cls) for a in inspect.get_annotations(cls).values())
 
 
 def _is_init_var(annotation: Any, cls: type) -> bool:
@@ -211,7 +207,8 @@ def _is_init_var(annotation: Any, cls: type) -> bool:
 
     head = annotation.split("[", 1)[0].strip()
     module, _, name = head.rpartition(".")
-    namespace = sys.modules.get(cls.__module__).__dict__ if cls.__module__ in sys.modules else {}
+    defined_in = sys.modules.get(cls.__module__)
+    namespace = vars(defined_in) if defined_in is not None else {}
     if module:
         owner = namespace.get(module)
         return getattr(owner, name, None) is dataclasses.InitVar or name == "InitVar"

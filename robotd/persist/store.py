@@ -131,8 +131,8 @@ class TableStore:
 
         Raises :class:`TableError` with the reason (read-only file system, permissions, not a
         directory), so the daemon fails at start instead of at its first save.  The probe is
-        not synced: an fsync costs tens of ms on a robot's SD card at every start, and a card
-        that cannot sync any more fails the first save, which keeps the tables on disk.
+        not synced: an fsync at every start waits on the card (1-5 ms on this disk), and a
+        card that cannot sync any more fails the first save, which keeps the tables on disk.
         """
         self._ensure_dir()
         probe = self.state_dir / ".robotd-write-test"
