@@ -399,6 +399,9 @@ class LearnConfig:
     # tried in vain, which spreads the first trial's exploration (docs/asm.md).
     q_init: float | None = 0.01
     spql_variant: Literal["path", "bound", "paper"] = "path"
+    # "path" backs up every tried action of the states on the shortest-path tree, not only the
+    # tree's pair (docs/learning.md: the most probable path is not always the best policy).
+    spql_sweep: bool = True
     # SPQL's boost: a tenth of the way to the shortest path's value per pass.  The library's
     # default (None: 1.0 for "path"/"bound", 0.5 for "paper") is the fastest on Markov
     # problems; on the robot's noisy perception a full boost locks in paths seen once, and

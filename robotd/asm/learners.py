@@ -22,7 +22,7 @@ def make_learner(config: LearnConfig, n_actions: int, *, seed: int,
         common["q_init"] = config.q_init
     try:
         if kind == "spql":
-            extra: dict[str, Any] = {"variant": config.spql_variant,
+            extra: dict[str, Any] = {"variant": config.spql_variant, "sweep": config.spql_sweep,
                                      "reward_threshold": config.reward_threshold,
                                      "max_ltm_edges": config.max_ltm_edges}
             if config.eta is not None:

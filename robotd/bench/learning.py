@@ -45,6 +45,7 @@ VARIANTS: dict[str, Factory] = {
     "spql (path, default)": lambda n, seed: SPQL(n_actions=n, seed=seed),
     "path, eta=0.5": lambda n, seed: SPQL(n_actions=n, seed=seed, eta=0.5),
     "path, hops only": lambda n, seed: SPQL(n_actions=n, seed=seed, reliability_weighted=False),
+    "path, tree pair only": lambda n, seed: SPQL(n_actions=n, seed=seed, sweep=False),
     "path, q_init=0.01": lambda n, seed: SPQL(n_actions=n, seed=seed, q_init=0.01),
     "bound": lambda n, seed: SPQL(n_actions=n, seed=seed, variant="bound"),
     "paper, eta=0.5": lambda n, seed: SPQL(n_actions=n, seed=seed, variant="paper"),

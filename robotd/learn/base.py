@@ -61,7 +61,7 @@ class TabularLearner:
         alpha: step size in (0, 1].
         gamma: discount factor in [0, 1].
         epsilon: probability of a random action with ``exploration="epsilon"``, in [0, 1].
-        seed: seed of the learner's one random Generator (None: fresh entropy).
+        seed: seed of the learner's one random generator (None: fresh entropy).
         exploration: ``"epsilon"`` (epsilon-greedy) or ``"softmax"`` (Boltzmann).
         temperature: softmax temperature, > 0, in units of Q.
         q_init: the value of every (state, action) before it is first updated.

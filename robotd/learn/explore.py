@@ -1,59 +1,38 @@
-"""Exploration strategies: epsilon-greedy and softmax (Boltzmann), from one seeded Generator.
+"""Exploration strategies: epsilon-greedy and softmax (Boltzmann), from one seeded generator.
 
-Every random number a learner uses comes from one ``numpy.random.Generator``, so a learner is
-deterministic for its seed.  Drawing scalars from a Generator costs about a microsecond each
-(the call, not the arithmetic), so uniforms are drawn 1024 at a time and handed out from a
-list; the sequence is still a pure function of the seed.  The Generator is made at the first
-draw: ``numpy.random`` (numpy 2 loads it lazily; ~5 ms and ~2 MB with the OpenSSL it pulls in)
-is then loaded only by a learner that explores, never by a robot in run mode, and not on the
-way to READY=1.
+Every random number a learner uses comes from one ``random.Random`` (CPython's Mersenne
+Twister, in C), so a learner is deterministic for its seed.  Not a ``numpy.random.Generator``:
+a learner draws one scalar at a time, which ``random.random()`` does in ~30 ns against ~1 us
+for a Generator call, and on numpy 2 ``numpy.random`` is a lazy import that costs ~5 ms and
+6.5 MB of resident memory (its extension modules, and the OpenSSL that its ``secrets`` import
+maps), measured against the bare imports; the ``random`` module is already loaded by numpy
+itself.  That was a third of the daemon's resident memory above the bare imports.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Literal
-
-if TYPE_CHECKING:
-    import numpy as np
+import random
+from typing import Literal
 
 Exploration = Literal["epsilon", "softmax"]
 
-_BATCH = 1024
-
 
 class Uniforms:
-    """Uniform floats in [0, 1) from a seeded Generator, drawn in batches."""
+    """Uniform floats in [0, 1) from a seeded Mersenne Twister (``seed=None``: OS entropy)."""
 
-    __slots__ = ("_buffer", "_next", "_rng", "_seed")
+    __slots__ = ("_random",)
 
     def __init__(self, seed: int | None) -> None:
-        self._seed = seed
-        self._rng: np.random.Generator | None = None
-        self._buffer: list[float] = []
-        self._next = 0
-
-    @property
-    def rng(self) -> np.random.Generator:
-        """The Generator, made from the seed at the first draw (the same sequence as at once)."""
-        if self._rng is None:
-            import numpy.random
-
-            self._rng = numpy.random.default_rng(self._seed)
-        return self._rng
+        self._random = random.Random(seed).random
 
     def __call__(self) -> float:
         """The next uniform number."""
-        i = self._next
-        if i == len(self._buffer):
-            self._buffer = self.rng.random(_BATCH).tolist()
-            i = 0
-        self._next = i + 1
-        return self._buffer[i]
+        return self._random()
 
     def index(self, n: int) -> int:
         """A uniform integer in ``0..n-1``."""
-        return min(int(self() * n), n - 1)
+        return min(int(self._random() * n), n - 1)
 
 
 def greedy_index(row: list[float]) -> int:

@@ -10,13 +10,17 @@ goal, and the Q values of the (state, action) pairs on those paths are raised.  
 ``"path"`` (the default: it learns fastest, docs/learning.md has the measurements)
     Every goal seen so far is kept.  An edge costs ``-ln(gamma) - ln(reliability)``, so the
     shortest path from ``s`` is the most probable, least discounted way to a goal.  Then, in
-    Dijkstra's order (nearest the goals first), each pair ``(s, a)`` on the tree is backed up
-    through the LTM's model,
+    Dijkstra's order (nearest the goals first), every state on the tree has each action it has
+    tried backed up through the LTM's model,
     ``Q(s, a) += eta [sum_s' p(s'|s, a) (R(s') + gamma max_a' Q(s', a')) - Q(s, a)]``,
     with ``p`` the edges' reliabilities, ``R`` the mean reward of entering ``s'`` and no future
     after a terminal ``s'``.  On a deterministic problem that sets every pair on the tree to
     ``R gamma^(hops-1)`` in one pass, where a Q-learning backup moves the reward one state per
-    episode; on a noisy one it is the expected value of the path, not its best case.
+    episode; on a noisy one it is the expected value, not the best case.  The other tried
+    actions are backed up too (``sweep=True``) because the most probable path is not always
+    the best policy in expectation: backing up only the tree's pair made that pair's value
+    exact while its rivals kept their Q-learning underestimates, and on the slippery maze 6 of
+    20 seeds then kept a worse route for 300 episodes (docs/learning.md has the figures).
 
 ``"bound"`` (measured, not recommended)
     The same tree, but ``Q(s, a)`` is raised (never lowered) a fraction ``eta`` toward the
@@ -77,6 +81,8 @@ class SPQL(TabularLearner):
             (default True; the paper variant counts hops only).
         min_boost: paths worth less than this are not followed farther (default 1e-6: ~270
             hops at gamma = 0.95, and on certain edges), which bounds a pass on a huge memory.
+        sweep: ``"path"`` backs up every action a state on the tree has tried (default True);
+            False: only the tree's own pair.
         (others): as :class:`~robotd.learn.base.TabularLearner`.
     """
 
@@ -87,7 +93,7 @@ class SPQL(TabularLearner):
                  temperature: float = 0.1, q_init: float = 0.0, variant: Variant = "path",
                  eta: float | None = None, reward_threshold: float = 0.5,
                  max_ltm_edges: int = 20000, reliability_weighted: bool = True,
-                 min_boost: float = 1e-6) -> None:
+                 min_boost: float = 1e-6, sweep: bool = True) -> None:
         super().__init__(n_actions, alpha=alpha, gamma=gamma, epsilon=epsilon, seed=seed,
                          exploration=exploration, temperature=temperature, q_init=q_init)
         if variant not in DEFAULT_ETA:
@@ -107,6 +113,9 @@ class SPQL(TabularLearner):
         if not isinstance(reliability_weighted, bool):
             raise LearnError(f"reliability_weighted = {reliability_weighted!r}: must be a bool")
         self.reliability_weighted = reliability_weighted
+        if not isinstance(sweep, bool):
+            raise LearnError(f"sweep = {sweep!r}: must be a bool")
+        self.sweep = sweep
         self.min_boost = check_number("min_boost", min_boost, lambda x: 0 < x < 1, "in (0, 1)")
         self.ltm = LTM(self.max_ltm_edges)
         self.rewards = EntryRewards()
@@ -120,7 +129,8 @@ class SPQL(TabularLearner):
         """The constructor's parameters."""
         return {**super().params(), "variant": self.variant, "eta": self.eta,
                 "reward_threshold": self.reward_threshold, "max_ltm_edges": self.max_ltm_edges,
-                "reliability_weighted": self.reliability_weighted, "min_boost": self.min_boost}
+                "reliability_weighted": self.reliability_weighted, "min_boost": self.min_boost,
+                "sweep": self.sweep}
 
     @property
     def goals(self) -> list[State]:
@@ -175,25 +185,43 @@ class SPQL(TabularLearner):
         paths = self.shortest_paths()
         self.n_path_runs += 1
         self.n_relaxations += paths.relaxations
+        if self.variant == "bound":
+            self._raise_to_bounds(paths)
+            return
         table, eta, gamma, ltm, rewards = self._table, self.eta, self.gamma, self.ltm, \
             self.rewards
-        backup = self.variant == "path"
+        mean, is_terminal, max_value = rewards.mean, rewards.is_terminal, table.max_value
+        actions = range(self.n_actions)
+        tree = paths.tree
         for state in paths.order:  # nearest the goals first: successors are done before
+            edge = tree.get(state)
+            if edge is None:
+                continue  # a goal
+            q_row: list[float] | None = None
+            for action in actions if self.sweep else (edge[0],):
+                outcomes = ltm.outcomes(state, action)
+                if not outcomes:
+                    continue  # never tried here: no model to back up through
+                target = 0.0
+                for probability, next_state in outcomes:
+                    future = 0.0 if is_terminal(next_state) else gamma * max_value(next_state)
+                    target += probability * (mean(next_state) + future)
+                if q_row is None:
+                    q_row, _ = table.rows(state)
+                q_row[action] += eta * (target - q_row[action])
+                self.n_updates += 1
+
+    def _raise_to_bounds(self, paths: ShortestPaths) -> None:
+        table, eta = self._table, self.eta
+        for state in paths.order:
             edge = paths.tree.get(state)
             if edge is None:
                 continue  # a goal
             action = edge[0]
-            if backup:
-                target = 0.0
-                for probability, next_state in ltm.outcomes(state, action):
-                    future = 0.0 if rewards.is_terminal(next_state) else \
-                        gamma * table.max_value(next_state)
-                    target += probability * (rewards.mean(next_state) + future)
-            else:
-                target = math.exp(-paths.cost[state])
+            target = math.exp(-paths.cost[state])
             row = table.get(state)
             current = self.q_init if row is None else row[action]
-            if backup or target > current:
+            if target > current:
                 q_row, _ = table.rows(state)
                 q_row[action] = current + eta * (target - current)
                 self.n_updates += 1

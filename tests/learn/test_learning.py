@@ -1,6 +1,11 @@
 """The claim, policed: SPQL learns a near-optimal policy in fewer episodes than Q-learning and
 in no more than Dyna-Q, with fewer value updates than Dyna-Q (a few seeds; the benchmark has
-20).  Also: Dyna-Q without planning is Q-learning, step for step."""
+20).  Also: Dyna-Q without planning is Q-learning, step for step.
+
+The slippery maze gets 20 seeds: its runs are bimodal (a learner either settles on the best
+route within a few episodes or keeps a worse one to the episode limit), so the median of 5
+seeds flips with the random streams; measured for every learner over 20 seeds and two sets of
+streams (docs/learning.md)."""
 
 from __future__ import annotations
 
@@ -15,22 +20,22 @@ from robotd.learn.evaluate import optimal_steps, run_episode, train
 SEEDS = range(5)
 
 
-def _median_runs(env, make, max_episodes):
+def _median_runs(env, make, max_episodes, seeds=SEEDS):
     optimum = optimal_steps(env)
     runs = [train(env, make(seed), max_episodes=max_episodes, max_steps=20_000,
-                  optimum=optimum, seed=seed) for seed in SEEDS]
+                  optimum=optimum, seed=seed) for seed in seeds]
     episodes = statistics.median(r.episodes or max_episodes + 1 for r in runs)
     updates = statistics.median(r.value_updates for r in runs)
     return episodes, updates
 
 
-@pytest.mark.parametrize(("layout", "slip", "max_episodes"), [
-    (DYNA_MAZE, 0.0, 60), (FOUR_ROOMS, 0.0, 60), (DYNA_MAZE, 0.2, 80)])
-def test_spql_beats_q_learning_and_matches_dyna_q(layout, slip, max_episodes):
+@pytest.mark.parametrize(("layout", "slip", "max_episodes", "seeds"), [
+    (DYNA_MAZE, 0.0, 60, SEEDS), (FOUR_ROOMS, 0.0, 60, SEEDS), (DYNA_MAZE, 0.2, 80, range(20))])
+def test_spql_beats_q_learning_and_matches_dyna_q(layout, slip, max_episodes, seeds):
     env = GridWorld(layout, slip=slip)
-    spql = _median_runs(env, lambda s: SPQL(n_actions=4, seed=s), max_episodes)
-    q = _median_runs(env, lambda s: QLearning(n_actions=4, seed=s), max_episodes)
-    dyna = _median_runs(env, lambda s: DynaQ(n_actions=4, seed=s), max_episodes)
+    spql = _median_runs(env, lambda s: SPQL(n_actions=4, seed=s), max_episodes, seeds)
+    q = _median_runs(env, lambda s: QLearning(n_actions=4, seed=s), max_episodes, seeds)
+    dyna = _median_runs(env, lambda s: DynaQ(n_actions=4, seed=s), max_episodes, seeds)
     assert spql[0] < q[0]
     assert spql[0] <= dyna[0]
     assert spql[1] < dyna[1]

@@ -50,6 +50,27 @@ def test_path_backup_uses_the_observed_frequencies():
     assert agent.q_values("s")[0] == pytest.approx(0.5)
 
 
+def _gamble_or_walk(agent):
+    """From "s": action 1 gambles (the goal once in three tries, else a pit), action 0 walks
+    through "m" to the goal for sure; the walk, two certain hops, is the tree's path."""
+    agent.update("s", 1, 0.0, "pit", True)
+    agent.update("s", 1, 1.0, "goal", True)  # a boost: the gamble is the only path yet
+    agent.update("s", 1, 0.0, "pit", True)
+    agent.update("s", 0, 0.0, "m", False)
+    agent.update("m", 0, 1.0, "goal", True)  # a boost: now the walk is the shortest path
+
+
+@pytest.mark.parametrize("sweep", [True, False])
+def test_path_backup_sweeps_every_tried_action_of_the_states_on_the_tree(sweep):
+    agent = SPQL(n_actions=2, gamma=0.9, alpha=0.1, sweep=sweep)
+    _gamble_or_walk(agent)
+    assert agent.ltm.shortest_paths({"goal": 0.0}).tree["s"] == (0, "m")
+    assert agent.q_values("s")[0] == pytest.approx(0.9)
+    # The gamble is off the tree: the sweep gives it its value by the model (1/3), where the
+    # tree's pair alone leaves it at the Q-learning backups' 0.5 - 0.1 * 0.5.
+    assert agent.q_values("s")[1] == pytest.approx(1 / 3 if sweep else 0.45)
+
+
 def test_path_backup_continues_after_a_goal_that_does_not_end_the_episode():
     agent = SPQL(n_actions=1, gamma=0.5, alpha=1.0)
     agent.update("g", 0, 0.0, "end", True)  # from g one more (unrewarded) step
