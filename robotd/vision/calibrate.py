@@ -140,8 +140,9 @@ def _evaluate(hsv: npt.NDArray[np.uint8], roi: tuple[int, int, int, int],
     # the ROI (those that do are the object itself, also where it extends beyond the ROI).
     x, y, w, h = roi
     count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    ours = np.unique(labels[y:y + h, x:x + w])
-    others = np.setdiff1d(np.arange(1, count), ours)
+    # intp: label values index ``stats`` below (the stubs type the result as any number)
+    ours = np.unique(labels[y:y + h, x:x + w]).astype(np.intp)
+    others = np.setdiff1d(np.arange(1, count), ours).astype(np.intp)
     areas = stats[others, cv2.CC_STAT_AREA] if others.size else np.zeros(0, np.int32)
     outside = int(areas.sum())
     largest = int(areas.max()) if areas.size else 0

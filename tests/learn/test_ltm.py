@@ -154,16 +154,21 @@ def test_export_parse_round_trip():
     assert again.tries(0, 0) == 3 and again.tries(("t", 1), 1) == 1
 
 
+def _predecessors(ltm):
+    """Every successor state's predecessors, in Dijkstra's order (which decides its ties)."""
+    return {s2: ltm.predecessors(s2) for _, _, s2, _, _ in ltm.edges()}
+
+
 def test_a_rollback_after_an_eviction_restores_the_order_too():
     ltm = LTM(30)
     for i in range(30):
         ltm.add(i % 7, i % 3, (i * 5) % 11)
     ltm.shortest_paths({0: 0.0})
-    before = (list(ltm.edges()), {s: list(p) for s, p in ltm._rev.items()}, len(ltm))
+    before = (list(ltm.edges()), _predecessors(ltm), len(ltm))
     ltm.begin()
     ltm.add(100, 0, 101)  # new before the eviction
     for i in range(40):  # evictions delete whole pairs that existed at the start
         ltm.add(200 + i, 1, 300 + i)
     ltm.rollback()
-    after = (list(ltm.edges()), {s: list(p) for s, p in ltm._rev.items()}, len(ltm))
+    after = (list(ltm.edges()), _predecessors(ltm), len(ltm))
     assert after == before  # the same edges, counts, and order (Dijkstra's ties)
