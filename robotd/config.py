@@ -235,6 +235,10 @@ class VisionConfig:
     # OpenCV's worker threads: 1 for a daemon on one core (a thread pool's hand-offs cost more
     # than they save on 320x240 masks, and add jitter); 0 leaves OpenCV's own default.
     opencv_threads: int = 1
+    # Intel's IPP kernels inside OpenCV: off, as on the robot (Debian builds OpenCV without
+    # IPP, which is not free software), so that here measures what the robot runs; for our
+    # kernels they were no faster, and using them pages in ~2 MB more of OpenCV.
+    opencv_ipp: bool = False
 
     def __post_init__(self) -> None:
         _check(bool(self.objects), "objects", self.objects, "must name at least one object")

@@ -10,13 +10,14 @@ none of that exists, so the real-time figures are reported with and without this
   real sleeps as in real time;
 * :func:`start_ms`: in a child that has imported everything else a daemon imports and built
   its brain, the time that importing ``sim_hal`` and opening the simulated HAL take (part of
-  a simulated daemon's start to READY=1, none of the robot's; ``numpy.random`` among it: the
-  learners load it only at their first draw, after READY=1);
+  a simulated daemon's start to READY=1, none of the robot's; ``numpy.random`` among it, which
+  only the simulator loads: the learners draw from ``random``);
 * :func:`memory_kb`: in a child interpreter that has already imported everything the daemon
-  imports but the simulator (``numpy.random`` too, which the learners load at their first
-  draw) and built its brain, the resident set added by importing and
-  opening the simulated HAL and running it for a few seconds of simulated time (steady), and
-  its peak above that (the noise bank's transient).
+  imports but the simulator, built its brain and run the robot's vision once (so the OpenCV
+  code both touch is the robot's), the resident set added by importing and opening the
+  simulated HAL and running it for a few seconds of simulated time (steady: with
+  ``numpy.random`` and the OpenSSL it loads on numpy 2), and its peak above that (the noise
+  bank's transient).
 """
 
 from __future__ import annotations
@@ -40,8 +41,15 @@ from robotd.bench.procfs import parse_status
 from robotd.clock import SimClock
 from robotd.config import Config
 from robotd.hal.registry import create_hal, hal_settings
+from robotd.hal.camera_model import PinholeCamera
+from robotd.vision.extract import ObjectExtractor
 brain = AsmBrain(Config(), mode="learn")
-import numpy.random  # the learners' first draw loads it (in learn mode): the robot's too
+camera = Config().camera
+extractor = ObjectExtractor(Config().vision,
+                            PinholeCamera(camera.width_px, camera.height_px, camera.hfov_deg))
+# A speckled frame (not numpy.random: that is the simulator's), every kernel of the tick run.
+speckle = (numpy.arange(camera.height_px * camera.width_px * 3) * 2654435761 % 251)
+extractor.detect(speckle.astype(numpy.uint8).reshape(camera.height_px, camera.width_px, 3))
 
 def status():
     m = parse_status(pathlib.Path("/proc/self/status").read_text())
@@ -69,8 +77,7 @@ from robotd.asm.brain import AsmBrain
 from robotd.clock import SimClock
 from robotd.config import Config
 from robotd.hal.registry import create_hal, hal_settings
-# (Not numpy.random: the learners load it at their first draw, after READY=1; before it, only
-# the simulator does, and that is its share.)
+# (Not numpy.random: only the simulator loads it, and that is its share.)
 brain = AsmBrain(Config(), mode="learn")
 started = time.perf_counter()
 hal = create_hal({SIM_URL!r}, hal_settings(Config(), SimClock()))  # imports sim_hal

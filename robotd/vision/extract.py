@@ -114,6 +114,7 @@ class ObjectExtractor:
         self.camera = camera
         if vision.opencv_threads > 0:
             cv2.setNumThreads(vision.opencv_threads)  # process-wide: set once, here
+        cv2.ipp.setUseIPP(vision.opencv_ipp)  # process-wide too (a no-op where built without)
         self.head = HeadGeometry(camera, height_m=camera_height_mm / 1000.0, tilt_deg=tilt_deg,
                                  forward_m=vision.head_forward_mm / 1000.0)
         self._ranges = tuple(_colour_range(label, colour)

@@ -209,3 +209,18 @@ def test_detection_as_dict_is_plain_data() -> None:
     assert set(fields) == {"label", "bearing_deg", "distance_m", "area_px", "centroid_px",
                            "confidence", "bbox_px"}
     assert fields["label"] == "box" and isinstance(fields["area_px"], int)
+
+
+def test_opencv_ipp_follows_the_config_process_wide() -> None:
+    # Off by default, as on the robot (Debian's OpenCV has no IPP); a build without IPP
+    # cannot turn it on, so "on" is asserted only where OpenCV has it.
+    before = cv2.ipp.useIPP()
+    try:
+        cv2.ipp.setUseIPP(True)
+        has_ipp = cv2.ipp.useIPP()
+        ObjectExtractor(VisionConfig(), CAMERA)
+        assert cv2.ipp.useIPP() is False
+        ObjectExtractor(VisionConfig(opencv_ipp=True), CAMERA)
+        assert cv2.ipp.useIPP() is has_ipp
+    finally:
+        cv2.ipp.setUseIPP(before)
