@@ -408,7 +408,10 @@ class LTM:
     # --- plain data ---------------------------------------------------------------------------
 
     def export(self) -> list[list[object]]:
-        """``[[s, a, s', reliability, count], ...]`` as committed (an open episode left out)."""
+        """``[[s, a, s', reliability, count], ...]`` as committed (an open episode left out).
+
+        Rows share the plain forms of their states: copy a state before changing it in place.
+        """
         if self._base is not None:
             return self._base.export()
         n_edges = len(self)
@@ -436,9 +439,9 @@ class LTM:
             plain = encoded.get(next_state)
             if plain is None:
                 plain = encoded[next_state] = encode_state(next_state)
-            # A copy per row: rows share no list a caller could change for all of them.
-            rows.append([plain_state, action, plain[:] if type(plain) is list else plain,
-                         edge_count / tries, edge_count])
+            # The rows of one state share its plain form (as those of one pair share its s):
+            # a copy per row was ~40 % of a save's snapshot, which every autosave holds.
+            rows.append([plain_state, action, plain, edge_count / tries, edge_count])
         return rows
 
     @staticmethod
