@@ -8,7 +8,7 @@ ticks at the configured rate on the injected clock (real time, or simulated time
 everything (idempotent, and safe after a setup that failed half-way).
 
 Signals only set flags, read once per tick: SIGTERM/SIGINT stop, SIGHUP reloads the config.
-Saving happens on the autosaver's thread; the tick only hands it a plain-data snapshot.
+Saving happens on the autosaver's thread; the tick only hands it a snapshot, checked and packed.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from robotd.tickstats import TickStats
 if TYPE_CHECKING:
     from robotd.asm.brain import AsmBrain
     from robotd.control import ControlServer
-    from robotd.persist import Autosaver, SaveResult, TableSet, TableStore
+    from robotd.persist import Autosaver, PackedTables, SaveResult, TableStore
     from robotd.pipeline import Pipeline
     from robotd.telemetry import TelemetryPublisher
 
@@ -373,13 +373,16 @@ class Daemon:
             self._saves.append(("debounce", future))
         self._report_saves()
 
-    def _snapshot(self) -> TableSet:
-        from robotd.persist import TableSet
+    def _snapshot(self) -> PackedTables:
+        # Checked and packed here, on the tick thread: the plain snapshot (a list per LTM
+        # edge) is freed before the next tick allocates anything, rather than living on in
+        # the writer thread for the ticks a save takes (docs/performance.md, "Growth").
+        from robotd.persist import TableSet, pack_tables
 
         assert self.brain is not None
         state = self.brain.state_dict()
-        return TableSet(tables=state["tables"], plan=state["plan"],
-                        signature=self.brain.signature(), robot_id=self.robot_id)
+        return pack_tables(TableSet(tables=state["tables"], plan=state["plan"],
+                                    signature=self.brain.signature(), robot_id=self.robot_id))
 
     def _start_save(self, reason: str) -> None:
         if self.autosaver is None or self.brain is None:

@@ -241,7 +241,7 @@ class LTM:
             self._base = self._copy()
             self._base._undo_journal(self._journal, self._mark)
             self._journal = None
-        on_tree = set()  # the last tree's edges, by index
+        on_tree: set[int] = set()  # the last tree's edges, by index
         for state, action, next_state in self._protected:
             pair, target = self._pairs.get((state, action)), self._ids.get(next_state)
             if pair is not None and target is not None:

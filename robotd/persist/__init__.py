@@ -33,10 +33,12 @@ from robotd.persist.errors import (
 from robotd.persist.format import (
     MAGIC,
     Header,
+    PackedTables,
     TableFile,
     TableSet,
     decode,
     encode,
+    pack_tables,
     read_file,
     read_header,
 )
@@ -80,6 +82,7 @@ __all__ = [
     "LoadResult",
     "MergeReport",
     "Migrations",
+    "PackedTables",
     "SaveResult",
     "SignatureMismatchError",
     "SnapshotFn",
@@ -95,6 +98,7 @@ __all__ = [
     "file_summary",
     "import_tables",
     "merge_tables",
+    "pack_tables",
     "read_file",
     "read_header",
     "signature_differences",

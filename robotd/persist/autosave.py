@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from robotd.clock import Clock, RealClock
 from robotd.errors import TableError
-from robotd.persist.format import TableSet
+from robotd.persist.format import PackedTables, TableSet
 from robotd.persist.store import EventFn, SaveResult, emit_event
 
 if TYPE_CHECKING:  # the config module costs ~25 ms to import; persist does not need it
@@ -40,7 +40,7 @@ if TYPE_CHECKING:  # the config module costs ~25 ms to import; persist does not 
 
 log = logging.getLogger("robotd.persist")
 
-SnapshotFn = Callable[[], TableSet]
+SnapshotFn = Callable[[], TableSet | PackedTables]
 """Returns the tables as plain data not shared with live objects (a learner's
 ``state_dict()`` builds fresh lists): the writer thread reads it while the tick goes on."""
 
@@ -49,7 +49,7 @@ SnapshotFn = Callable[[], TableSet]
 class Saver(Protocol):
     """What the autosaver needs of a store (:class:`~robotd.persist.store.TableStore`)."""
 
-    def save(self, tables: TableSet, *, notify: bool = True) -> SaveResult:
+    def save(self, tables: TableSet | PackedTables, *, notify: bool = True) -> SaveResult:
         """Write one generation; raise :class:`TableError` on failure."""
         ...
 
@@ -79,7 +79,7 @@ class Autosaver:
         self._last_change_s = 0.0
         self._retry_after_s = float("-inf")
         self._failures = 0
-        self._pending: tuple[TableSet, list[Future[SaveResult]]] | None = None
+        self._pending: tuple[TableSet | PackedTables, list[Future[SaveResult]]] | None = None
         self._busy = False
         self._closed = False
         self._events: list[tuple[str, dict[str, Any]]] = []
@@ -270,7 +270,8 @@ class Autosaver:
         if self._first_change_s is None:
             self._first_change_s = self._last_change_s = now_s
 
-    def _write(self, snapshot: TableSet, futures: list[Future[SaveResult]]) -> None:
+    def _write(self, snapshot: TableSet | PackedTables,
+               futures: list[Future[SaveResult]]) -> None:
         result: SaveResult | None = None
         error: BaseException | None = None
         delay_s = 0.0

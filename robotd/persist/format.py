@@ -76,6 +76,32 @@ class TableSet:
 
 
 @record(frozen=True)
+class PackedTables:
+    """A :class:`TableSet` checked and packed where it was made (:func:`pack_tables`).
+
+    ``meta`` is the small meta map (robot id, signature, learner kinds, history), still a
+    value; ``body`` the packed body map, the bulk of a file.  A daemon packs its snapshot on
+    the tick thread and hands the writer these bytes: the snapshot's objects (hundreds of KB
+    of small lists) then live and die within one call, instead of staying alive across the
+    ticks a save takes, whose allocations would scatter among them and keep the allocator's
+    pools from being reused (docs/performance.md, "Growth").
+    """
+
+    meta: Mapping[str, Any]
+    body: bytes
+
+    @property
+    def robot_id(self) -> str:
+        """The robot id in the meta ("" if none)."""
+        robot = self.meta.get("robot")
+        return robot if isinstance(robot, str) else ""
+
+    def with_robot_id(self, robot_id: str) -> PackedTables:
+        """The same tables under another robot id (the id is in the meta only)."""
+        return PackedTables({**self.meta, "robot": robot_id}, self.body)
+
+
+@record(frozen=True)
 class Header:
     """The fixed fields at the start of a file."""
 
@@ -132,20 +158,20 @@ def _meta_of(tables: TableSet) -> dict[str, Any]:
             "history": list(tables.history)[-MAX_HISTORY:], "writer": f"robotd {__version__}"}
 
 
-def encode(tables: TableSet, *, generation: int, created_s: float, saved_s: float) -> bytes:
-    """The bytes of a file holding ``tables`` (checked exactly as :func:`decode` checks)."""
+def pack_tables(tables: TableSet) -> PackedTables:
+    """``tables`` checked exactly as :func:`decode` checks, with the body packed.
+
+    Raises :class:`TableError` (:class:`CorruptTableError` for contents a loader would
+    refuse) as :func:`encode` does.
+    """
     with _collector_paused():
-        return _encode(tables, generation=generation, created_s=created_s, saved_s=saved_s)
+        return _pack_tables(tables)
 
 
-def _encode(tables: TableSet, *, generation: int, created_s: float, saved_s: float) -> bytes:
-    if not 0 <= generation < 2**64:
-        raise TableError(f"generation {generation} out of range")
-    if not (math.isfinite(created_s) and math.isfinite(saved_s)):
-        raise TableError("the created and saved times must be finite")
+def _pack_tables(tables: TableSet) -> PackedTables:
     meta_value = _meta_of(tables)
     body_value = {"tables": tables.tables, "plan": tables.plan}
-    meta, body = _pack(meta_value, "meta"), _pack(body_value, "tables")
+    body = _pack(body_value, "tables")
     try:
         # Exactly plain input packs to bytes that unpack to an equal value: checking the
         # input is checking what a loader will see ...
@@ -153,10 +179,29 @@ def _encode(tables: TableSet, *, generation: int, created_s: float, saved_s: flo
     except CorruptTableError:
         # ... otherwise (tuples, numpy values, or a real problem) check what was packed,
         # which is what the loader sees, and report the problem in the loader's words.
+        meta = _pack(meta_value, "meta")
         _check_contents(_unpack(meta, "meta", "<tables being saved>"),
                         _unpack(body, "body", "<tables being saved>"), "<tables being saved>")
+        meta_value = _unpack(meta, "meta", "<tables being saved>")  # plain from here on
+    return PackedTables(meta_value, body)
+
+
+def encode(tables: TableSet | PackedTables, *, generation: int, created_s: float,
+           saved_s: float) -> bytes:
+    """The bytes of a file holding ``tables`` (checked exactly as :func:`decode` checks)."""
+    if not 0 <= generation < 2**64:
+        raise TableError(f"generation {generation} out of range")
+    if not (math.isfinite(created_s) and math.isfinite(saved_s)):
+        raise TableError("the created and saved times must be finite")
+    packed = tables if isinstance(tables, PackedTables) else pack_tables(tables)
+    robot = packed.meta.get("robot")
+    if not (isinstance(robot, str) and len(robot) <= MAX_ROBOT_ID_CHARS):
+        raise TableError(f"robot id {robot!r:.80}: must be a string of at most "
+                         f"{MAX_ROBOT_ID_CHARS} characters")
+    meta, body = _pack(packed.meta, "meta"), packed.body
     header = _header_bytes(generation=generation, created_s=created_s, saved_s=saved_s,
-                           meta=meta, body=body, digest=signature_digest(tables.signature))
+                           meta=meta, body=body,
+                           digest=signature_digest(packed.meta["signature"]))
     data = header + meta + body
     if len(data) > MAX_FILE_BYTES:
         raise TableError(f"the tables encode to {len(data)} bytes, more than a tables file "

@@ -39,6 +39,7 @@ from robotd.persist.errors import (
     StateDirLockedError,
 )
 from robotd.persist.format import (
+    PackedTables,
     TableFile,
     TableSet,
     decode,
@@ -298,7 +299,7 @@ class TableStore:
 
     # --- saving ----------------------------------------------------------------------------
 
-    def save(self, tables: TableSet, *, notify: bool = True) -> SaveResult:
+    def save(self, tables: TableSet | PackedTables, *, notify: bool = True) -> SaveResult:
         """Write ``tables`` as the next generation; the current file becomes ``.prev``.
 
         Raises :class:`TableError` (unencodable data, an I/O error with its reason); the
@@ -314,7 +315,8 @@ class TableStore:
         generation = self._generation + 1
         created_s = now_s if self._created_s is None else self._created_s
         if not tables.robot_id and self.robot_id:
-            tables = dataclasses.replace(tables, robot_id=self.robot_id)
+            tables = (tables.with_robot_id(self.robot_id) if isinstance(tables, PackedTables)
+                      else dataclasses.replace(tables, robot_id=self.robot_id))
         data = encode(tables, generation=generation, created_s=created_s, saved_s=now_s)
         tmp = self.main_path.with_name(self.main_path.name + ".tmp")
         prev_tmp = self.prev_path.with_name(self.prev_path.name + ".tmp")

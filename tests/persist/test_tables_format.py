@@ -22,9 +22,11 @@ from robotd.persist import (
     CorruptTableError,
     IncompatibleTableError,
     Migrations,
+    PackedTables,
     TableSet,
     decode,
     encode,
+    pack_tables,
     read_file,
     signature_digest,
 )
@@ -35,7 +37,7 @@ from robotd.persist.signature import canonical_json
 from .tables_helpers import SIGNATURE, learner_of, make_tables, plain, rewrite_header
 
 
-def _encode(tables: TableSet | None = None, generation: int = 7) -> bytes:
+def _encode(tables: TableSet | PackedTables | None = None, generation: int = 7) -> bytes:
     return encode(tables or make_tables(), generation=generation, created_s=1000.5,
                   saved_s=2000.25)
 
@@ -104,6 +106,39 @@ def test_malformed_learner_state_is_refused_when_writing() -> None:
     tables.tables["approach"]["q"][0][2] = [1, 2]  # 2 visit counts for 5 actions
     with pytest.raises(TableError, match=r"tables\.approach\.q\[0\]"):
         _encode(tables)
+
+
+def test_packed_tables_encode_to_the_same_bytes_as_the_tables() -> None:
+    # The daemon packs on the tick thread; the file must not tell the two ways apart.
+    tables = make_tables(3)
+    packed = pack_tables(tables)
+    assert isinstance(packed, PackedTables) and packed.robot_id == "robot-a"
+    assert _encode(packed) == _encode(tables)
+    renamed = decode(_encode(packed.with_robot_id("robot-b")), "t.rbt")
+    assert renamed.tables.robot_id == "robot-b"
+    assert renamed.tables.tables == plain(tables.tables)
+
+
+def test_packing_refuses_what_encoding_refuses() -> None:
+    tables = make_tables()
+    tables.tables["approach"]["q"][0][2] = [1, 2]  # 2 visit counts for 5 actions
+    with pytest.raises(TableError, match=r"tables\.approach\.q\[0\]"):
+        pack_tables(tables)
+    with pytest.raises(TableError, match="robot id"):
+        _encode(pack_tables(make_tables()).with_robot_id("r" * 300))
+
+
+def test_numpy_like_meta_is_plain_once_packed() -> None:
+    class FakeInt:
+        def tolist(self) -> int:
+            return 5
+
+    tables = make_tables()
+    tables.tables["approach"]["n_actions"] = FakeInt()
+    packed = pack_tables(tables)
+    assert packed.meta["learners"]["approach"]["n_actions"] == 5
+    assert decode(_encode(packed), "t.rbt").tables.tables == decode(
+        _encode(tables), "t.rbt").tables.tables
 
 
 def test_empty_file() -> None:

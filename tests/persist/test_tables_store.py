@@ -15,6 +15,7 @@ from robotd.persist import (
     SignatureMismatchError,
     StateDirLockedError,
     TableStore,
+    pack_tables,
 )
 
 from .tables_helpers import SIGNATURE, learner_of, loaded, make_tables, plain, rewrite_header
@@ -72,6 +73,11 @@ def test_robot_id_is_stamped_when_the_tables_name_none(tmp_path: Path) -> None:
     store.save(make_tables(robot_id=""))
     assert loaded(store.load()).tables.robot_id == "robot-b"
     store.save(make_tables(robot_id="robot-a"))
+    assert loaded(store.load()).tables.robot_id == "robot-a"
+    # the same for tables packed beforehand (the daemon's snapshots)
+    store.save(pack_tables(make_tables(robot_id="")))
+    assert loaded(store.load()).tables.robot_id == "robot-b"
+    store.save(pack_tables(make_tables(robot_id="robot-a")))
     assert loaded(store.load()).tables.robot_id == "robot-a"
 
 
