@@ -135,7 +135,13 @@ def iter_ltm(state: Mapping[str, Any], where: str) -> Iterator[LtmEdge]:
     if not isinstance(edges, list):
         raise CorruptTableError(f"{where}.ltm: must be a list")
     max_action = n_actions if isinstance(n_actions, int) else None
-    seen: set[tuple[Hashable, int, Hashable]] = set()
+    # What a save holds while it checks grows with the LTM, so per edge only an int is kept:
+    # each distinct state is numbered once (the rows of one state share its list, so its
+    # tuple is made once per list, not twice per row), and an edge is the int of its numbers.
+    # Three tuples per edge made this check the largest thing alive in a save.
+    number: dict[Hashable, int] = {}
+    frozen_of: dict[int, Hashable] = {}  # id(a row's state list) -> its tuple
+    seen: set[Hashable] = set()
     isfinite = math.isfinite
     for i, edge in enumerate(edges):
         if not (type(edge) is list and len(edge) == 5):
@@ -153,19 +159,31 @@ def iter_ltm(state: Mapping[str, Any], where: str) -> Iterator[LtmEdge]:
         if problem is not None:
             raise CorruptTableError(f"{where}.ltm[{i}]: {problem}")
         # Inlined freeze() for the common flat states: this loop runs 10k times per save.
-        key = (tuple(raw_s) if type(raw_s) is list else raw_s, action,
-               tuple(raw_next) if type(raw_next) is list else raw_next)
+        s_key, next_key = raw_s, raw_next
+        if type(raw_s) is list:
+            s_key = frozen_of.get(id(raw_s))
+            if s_key is None:
+                s_key = frozen_of[id(raw_s)] = tuple(raw_s)
+        if type(raw_next) is list:
+            next_key = frozen_of.get(id(raw_next))
+            if next_key is None:
+                next_key = frozen_of[id(raw_next)] = tuple(raw_next)
         try:
-            duplicate = key in seen
+            i_state = number.setdefault(s_key, len(number))
+            i_next = number.setdefault(next_key, len(number))
         except TypeError:  # nested lists (or maps) inside a state: the general path
-            key = (_state(raw_s, f"{where}.ltm[{i}]"), action,
-                   _state(raw_next, f"{where}.ltm[{i}]"))
-            duplicate = key in seen
-        if duplicate:
+            s_key = _state(raw_s, f"{where}.ltm[{i}]")
+            next_key = _state(raw_next, f"{where}.ltm[{i}]")
+            i_state = number.setdefault(s_key, len(number))
+            i_next = number.setdefault(next_key, len(number))
+        # one int per edge; an action past 32 bits (n_actions unknown) as a tuple apart
+        edge_key: Hashable = ((i_state << 64) | (action << 32) | i_next if action < 1 << 32
+                              else (i_state, action, i_next))
+        if edge_key in seen:
             raise CorruptTableError(f"{where}.ltm[{i}]: edge "
                                     f"{describe([raw_s, action, raw_next])} appears twice")
-        seen.add(key)
-        yield key[0], action, key[2], reliability, count
+        seen.add(edge_key)
+        yield s_key, action, next_key, reliability, count
 
 
 def node_key(node: Mapping[str, Any], where: str) -> tuple[Hashable, Hashable]:

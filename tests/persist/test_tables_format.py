@@ -436,3 +436,27 @@ def test_signature_digest_is_sha256_of_the_canonical_json() -> None:
     # Other tools recompute it with any SHA-256 (docs/tables.md); ours is CPython's own.
     assert signature_digest(SIGNATURE) == hashlib.sha256(canonical_json(SIGNATURE)).digest()
     assert signature_digest({"a": 1}) == hashlib.sha256(b'{"a":1}').digest()
+
+
+@pytest.mark.parametrize("rows", [
+    # equal states in distinct lists, in one shared list, flat and nested
+    [[[1, 2], 0, [3, 4], 0.5, 1], [[1, 2], 0, [3, 4], 0.5, 1]],
+    [[[[1], "a"], 1, [[2], "b"], 1.0, 2], [[[1], "a"], 1, [[2], "b"], 1.0, 2]],
+    [["s", 2, "t", 0.5, 1], ["s", 2, "t", 0.5, 1]],
+])
+def test_an_ltm_edge_twice_is_refused_however_its_states_are_held(rows: list[Any]) -> None:
+    shared = [[5, 6], 0, [7], 1.0, 1]
+    for ltm in (rows, [shared, [shared[0], 0, shared[2], 1.0, 1]]):
+        body = {"tables": {"a": {"n_actions": 3, "ltm": ltm}}, "plan": {}}
+        with pytest.raises(CorruptTableError, match=r"tables\.a\.ltm\[1\]: edge .* twice"):
+            decode(_frame(GOOD_META, body), "t.rbt")
+
+
+def test_ltm_edges_that_differ_in_one_part_are_all_kept() -> None:
+    shared_s, shared_t = [1, 2], [3, 4]
+    ltm = [[shared_s, 0, shared_t, 0.5, 1], [shared_s, 1, shared_t, 0.5, 1],
+           [shared_t, 0, shared_s, 0.5, 1], [shared_s, 0, [3, 5], 0.5, 1],
+           [[[1], 2], 0, shared_t, 1.0, 1], [[1, 2], 2**40, shared_t, 1.0, 1]]
+    body = {"tables": {"a": {"ltm": ltm}}, "plan": {}}
+    loaded = decode(_frame(GOOD_META, body), "t.rbt")
+    assert len(loaded.tables.tables["a"]["ltm"]) == 6
