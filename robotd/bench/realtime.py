@@ -199,6 +199,10 @@ def measure(duration_s: float, *, settle_s: float = SETTLE_S, sim_ticks: int = 6
         "ratio_rss": daemon_mem.rss_kb / bare_mem.hwm_kb,
         "robot_rss_kb": robot_rss_kb,
         "ratio_robot_rss": robot_rss_kb / bare_mem.hwm_kb,
+        # Apart, because file-backed pages (code) are counted in the page cache's folios: a
+        # library just written by pip maps in large folios, ~3x the RSS of one read back
+        # from disk (docs/performance.md, "Peak RSS"); the anonymous part is not.
+        "ratio_anon": daemon_mem.anon_kb / max(bare_mem.anon_kb, 1),
         "exit_code": code,
         "stop_s": stop_s,
         "tables_saved": tables_saved,
@@ -246,6 +250,9 @@ def format_table(result: dict[str, Any]) -> str:
         f"the simulator in it: {mb(s['steady_kb'])} steady, {mb(s['peak_kb'])} at its peak "
         f"(noise bank) -> the robot's share {mb(result['robot_rss_kb'])} = "
         f"{result['ratio_robot_rss']:.2f}x bare",
+        f"    of which anonymous (heap, buffers; not code): daemon {mb(d['anon_kb'])}, bare "
+        f"{mb(b['anon_kb'])} = {result.get('ratio_anon', float('nan')):.2f}x; file-backed "
+        f"(code, shared): {mb(d['rss_kb'] - d['anon_kb'])} vs {mb(b['rss_kb'] - b['anon_kb'])}",
         f"  SIGTERM: exit {result['exit_code']} in {result['stop_s']:.2f} s, tables saved: "
         f"{'yes' if result['tables_saved'] else 'NO'}",
     ]

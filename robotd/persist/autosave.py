@@ -30,6 +30,7 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from typing import TYPE_CHECKING, Any, Protocol
 
+from robotd import heap
 from robotd.clock import Clock, RealClock
 from robotd.errors import TableError
 from robotd.persist.format import PackedTables, TableSet
@@ -264,6 +265,9 @@ class Autosaver:
             # Otherwise the locals keep the last snapshot (a second copy of every table)
             # alive while this thread waits for the next save, possibly for good.
             del snapshot, futures
+            # The save's large transients are freed now; what glibc keeps of them in the
+            # middle of its heap would stay resident, a little more each save (robotd/heap.py).
+            heap.release_free_memory()
 
     def _still_unsaved_locked(self, now_s: float) -> None:
         """A save failed: its snapshot's changes are unsaved still (unless newer ones are)."""

@@ -107,7 +107,11 @@ def test_realtime_measures_a_real_daemon_and_stops_it() -> None:
     assert result["simulator_cpu_ms_per_tick"] > 0
     assert result["robot_cpu_pct"] == pytest.approx(result["cpu_pct"]
                                                     - result["simulator_cpu_pct"])
-    assert "SIGTERM: exit 0" in realtime.format_table(result)
+    assert 0 < result["daemon"]["anon_kb"] < result["daemon"]["rss_kb"]
+    assert result["ratio_anon"] == pytest.approx(result["daemon"]["anon_kb"]
+                                                 / result["bare_imports"]["anon_kb"])
+    text = realtime.format_table(result)
+    assert "SIGTERM: exit 0" in text and "of which anonymous" in text
 
 
 def test_ready_times_the_daemon_and_the_bare_imports_side_by_side() -> None:

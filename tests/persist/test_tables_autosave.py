@@ -294,6 +294,41 @@ def test_the_writer_keeps_no_snapshot_once_it_is_written(clock: SimClock) -> Non
     assert store.saved == ["snap", "snap"]
 
 
+def test_the_writer_gives_the_heap_back_after_each_save_with_the_snapshot_gone(
+        clock: SimClock, monkeypatch: pytest.MonkeyPatch) -> None:
+    store = FakeStore()
+    refs: list[weakref.ref[TableSet]] = []
+    trims: list[bool] = []  # per trim: was the snapshot already freed?
+    trimmed = threading.Event()
+
+    def snapshot() -> TableSet:
+        tables = snap("snap")()
+        refs.append(weakref.ref(tables))
+        return tables
+
+    def release() -> bool:
+        trims.append(refs[-1]() is None)
+        trimmed.set()
+        return True
+
+    monkeypatch.setattr("robotd.heap.release_free_memory", release)
+    with _saver(store, clock) as saver:
+        for expected in (1, 2):
+            trimmed.clear()
+            saver.mark_dirty()
+            saver.save_now(snapshot).result(5)
+            assert trimmed.wait(5)
+            assert len(trims) == expected
+        store.fail_with = TableError("disk full")  # a failed save's transients are freed too
+        trimmed.clear()
+        saver.mark_dirty()
+        with pytest.raises(TableError):
+            saver.save_now(snapshot).result(5)
+        assert trimmed.wait(5)
+    # (the failed one's snapshot lives on in its future's traceback until that is dropped)
+    assert len(trims) == 3 and trims[:2] == [True, True]
+
+
 def test_invalid_timing_is_refused(clock: SimClock) -> None:
     with pytest.raises(ValueError):
         Autosaver(FakeStore(), debounce_s=10.0, max_interval_s=5.0, clock=clock)

@@ -1,0 +1,51 @@
+"""Giving the C heap's free pages back to the kernel after a burst of allocations.
+
+A save makes large short-lived objects (the snapshot's rows, the packed body, the file's
+bytes), and glibc's ``free`` returns memory to the kernel only from the top of its heap: the
+pages freed in the middle stay resident, and each save, as the tables grow, leaves a little
+more of them behind.  ``malloc_trim(0)`` also releases the free pages in the middle
+(``madvise(MADV_DONTNEED)``): measured over 100k ticks of learning (``robotd bench --only
+growth``), the resident set grew +0.82 MB with a trim after every save against +1.25 MB
+without, for the same tables (docs/performance.md, "Growth").
+
+The trim walks the heap under glibc's arena locks, so it is called from the writer thread,
+after a save, never from the tick; on a heap of a few tens of MB it takes well under a
+millisecond.  Where the C library has no ``malloc_trim`` (musl, macOS) it does nothing.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+log = logging.getLogger(__name__)
+
+_trim: list[Callable[[int], int] | None] = []  # looked up once: [function] or [None]
+
+
+def _malloc_trim() -> Callable[[int], int] | None:
+    if not _trim:
+        import ctypes  # at the first save, not at start (numpy has usually loaded it anyway)
+
+        function = None
+        try:
+            # The process's own C library: the one that holds its heap.
+            function = ctypes.CDLL(None).malloc_trim
+            function.argtypes = [ctypes.c_size_t]
+            function.restype = ctypes.c_int
+        except (AttributeError, OSError):
+            log.debug("this C library has no malloc_trim: freed heap pages stay resident")
+        _trim.append(function)
+    return _trim[0]
+
+
+def release_free_memory() -> bool:
+    """Return the C heap's free pages to the kernel; whether any were released.
+
+    False also where the C library cannot (no ``malloc_trim``).  Thread-safe; it releases
+    the GIL while glibc walks its arenas.
+    """
+    function = _malloc_trim()
+    if function is None:
+        return False
+    return bool(function(0))
