@@ -13,7 +13,6 @@ from robotd import heap
 # 4000 bytes come from glibc's heap (not Python's small-object allocator, not mmap); one kept
 # at the end holds the top, so free() alone cannot shrink the heap, only malloc_trim can.
 _CHILD = """
-import sys
 from robotd import heap
 
 def anon_kb():
