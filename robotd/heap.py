@@ -9,8 +9,9 @@ growth``, the same tables every run), the resident set grew +0.40 to +0.93 MB wi
 after every save against +1.25 and +1.30 MB without (docs/performance.md, "Growth").
 
 The trim walks the heap under glibc's arena locks, so it is called from the writer thread,
-after a save, never from the tick; on a heap of a few tens of MB it takes well under a
-millisecond.  Where the C library has no ``malloc_trim`` (musl, macOS) it does nothing.
+after a save, never from the tick; in a daemon 20k ticks into learning it takes 0.30 ms of
+CPU (median of 52 saves, at most 0.53 ms) here, so a tick that allocates meanwhile waits at
+most that long.  Where the C library has no ``malloc_trim`` (musl, macOS) it does nothing.
 """
 
 from __future__ import annotations
