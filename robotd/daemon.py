@@ -699,10 +699,12 @@ def _raised_at(exc: BaseException) -> str:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """``robotd run``: the daemon."""
+    from robotd.crash import enable_crash_tracebacks
     from robotd.logs import setup_logging
 
     if args.ticks is not None and args.ticks < 0:
         raise ConfigError(f"--ticks must not be negative, got {args.ticks}")
+    enable_crash_tracebacks()
     config = config_for_run(args)
     setup_logging(config.log.level)
     clock: Clock = SimClock() if args.fast else RealClock()

@@ -94,6 +94,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from robotd.bench.sections import resolve
 
     resolve(args.only)  # an unknown section is refused before anything runs
+    from robotd.crash import enable_crash_tracebacks
+
+    # A section that crashes in C (once: libzmq's session_base.cpp:233 assertion, section
+    # unknown) then says where, with every thread's stack.
+    enable_crash_tracebacks()
     plot_path = check_plot_path(args.plot) if args.plot else None
     argv = ["robotd", "bench", *(["--quick"] if args.quick else []),
             *(["--json"] if args.json else []), *(["--plot", args.plot] if args.plot else []),

@@ -80,3 +80,17 @@ def test_sigint_stops_cleanly_too(tmp_path: Path) -> None:
     with running_daemon(tmp_path) as daemon:
         code, took_s = daemon.stop(signal.SIGINT)
     assert code == 0 and took_s < 2.0
+
+
+def test_a_fatal_signal_leaves_every_threads_stack_on_stderr(tmp_path: Path) -> None:
+    # As a crash in C would (libzmq's assertions end in abort()): faulthandler, turned on by
+    # `robotd run` itself (not by the environment: PYTHONFAULTHANDLER is removed here).
+    env = clean_env()
+    env.pop("PYTHONFAULTHANDLER", None)
+    with running_daemon(tmp_path, env=env) as daemon:
+        daemon.process.send_signal(signal.SIGABRT)
+        _out, err = daemon.process.communicate(timeout=10)
+    assert daemon.process.returncode == -signal.SIGABRT
+    assert "Fatal Python error: Aborted" in err
+    assert "Current thread" in err and "Thread 0x" in err  # every thread, the tick's first
+    assert 'robotd/daemon.py", line' in err
