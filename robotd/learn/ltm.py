@@ -27,6 +27,7 @@ tried, each pair's successors and each state's predecessors in the order first s
 
 from __future__ import annotations
 
+import copy
 import heapq
 import math
 from array import array
@@ -38,6 +39,10 @@ from robotd.learn.errors import LearnError
 Key = tuple[State, int]
 #: an (s, a) as it was at the episode's start: (tries, last tried, last edge, edge counts)
 _Saved = tuple[int, int, int, list[int]]
+
+#: the attributes that hold the memory itself (what _clear makes, _copy copies, _take takes)
+_MEMORY = ("_pairs", "_pair_key", "_tries", "_tried", "_first", "_last", "_ids", "_states",
+           "_rev", "_pair", "_target", "_count", "_link")
 
 #: the fraction of ``max_edges`` dropped when the bound is exceeded
 _EVICT_FRACTION = 0.1
@@ -223,9 +228,7 @@ class LTM:
             self._journal[pair] = (self._tries[pair], self._tried[pair], self._last[pair],
                                    [self._count[edge] for edge in self._chain(pair)])
         target = self._state_index(next_state)
-        edge, link, targets = self._first[pair], self._link, self._target
-        while edge != -1 and targets[edge] != target:
-            edge = link[edge]
+        edge = self._edge(pair, target)
         if edge == -1:
             self._new_edge(pair, target, 1)
         else:
@@ -298,13 +301,9 @@ class LTM:
     def _copy(self) -> LTM:
         other = LTM(self.max_edges)
         other._step, other._protected = self._step, set(self._protected)
-        other._pairs, other._pair_key = dict(self._pairs), list(self._pair_key)
-        other._tries, other._tried = array("q", self._tries), array("q", self._tried)
-        other._first, other._last = array("i", self._first), array("i", self._last)
-        other._ids, other._states = dict(self._ids), list(self._states)
-        other._rev = [array("i", edges) for edges in self._rev]
-        other._pair, other._target = array("i", self._pair), array("i", self._target)
-        other._count, other._link = array("q", self._count), array("i", self._link)
+        for name in _MEMORY:  # dicts, lists and arrays: a shallow copy each ...
+            setattr(other, name, copy.copy(getattr(self, name)))
+        other._rev = [array("i", edges) for edges in self._rev]  # ... but one per state
         return other
 
     def _undo_journal(self, journal: dict[int, _Saved], mark: tuple[int, int, int]) -> None:
@@ -329,8 +328,7 @@ class LTM:
 
     def _take(self, other: LTM) -> None:
         """Become ``other`` (the memory set aside at an episode's start)."""
-        for name in ("_pairs", "_pair_key", "_tries", "_tried", "_first", "_last", "_ids",
-                     "_states", "_rev", "_pair", "_target", "_count", "_link"):
+        for name in _MEMORY:
             setattr(self, name, getattr(other, name))
 
     # --- shortest paths -----------------------------------------------------------------------
