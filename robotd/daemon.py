@@ -8,7 +8,7 @@ ticks at the configured rate on the injected clock (real time, or simulated time
 everything (idempotent, and safe after a setup that failed half-way).
 
 Signals only set flags, read once per tick: SIGTERM/SIGINT stop, SIGHUP reloads the config.
-Saving happens on the autosaver's thread; the tick only hands it a snapshot, checked and packed.
+Saving happens on the autosaver's thread; the tick only hands it a plain-data snapshot.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from robotd.tickstats import TickStats
 if TYPE_CHECKING:
     from robotd.asm.brain import AsmBrain
     from robotd.control import ControlServer
-    from robotd.persist import Autosaver, PackedTables, SaveResult, TableStore
+    from robotd.persist import Autosaver, SaveResult, TableSet, TableStore
     from robotd.pipeline import Pipeline
     from robotd.telemetry import TelemetryPublisher
 
@@ -373,16 +373,17 @@ class Daemon:
             self._saves.append(("debounce", future))
         self._report_saves()
 
-    def _snapshot(self) -> PackedTables:
-        # Checked and packed here, on the tick thread: the plain snapshot (a list per LTM
-        # edge) is freed before the next tick allocates anything, rather than living on in
-        # the writer thread for the ticks a save takes (docs/performance.md, "Growth").
-        from robotd.persist import TableSet, pack_tables
+    def _snapshot(self) -> TableSet:
+        # Plain data only: the writer thread checks and packs it (pack_tables), off the tick.
+        # (Packed here, the tick paid ~3 ms more per save at 1.5k LTM edges, growing with the
+        # tables, and with the writer's heap trim it bought no less growth:
+        # docs/performance.md, "Growth".)
+        from robotd.persist import TableSet
 
         assert self.brain is not None
         state = self.brain.state_dict()
-        return pack_tables(TableSet(tables=state["tables"], plan=state["plan"],
-                                    signature=self.brain.signature(), robot_id=self.robot_id))
+        return TableSet(tables=state["tables"], plan=state["plan"],
+                        signature=self.brain.signature(), robot_id=self.robot_id)
 
     def _start_save(self, reason: str) -> None:
         if self.autosaver is None or self.brain is None:

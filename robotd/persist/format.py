@@ -80,11 +80,10 @@ class PackedTables:
     """A :class:`TableSet` checked and packed where it was made (:func:`pack_tables`).
 
     ``meta`` is the small meta map (robot id, signature, learner kinds, history), still a
-    value; ``body`` the packed body map, the bulk of a file.  A daemon packs its snapshot on
-    the tick thread and hands the writer these bytes: the snapshot's objects (hundreds of KB
-    of small lists) then live and die within one call, instead of staying alive across the
-    ticks a save takes, whose allocations would scatter among them and keep the allocator's
-    pools from being reused (docs/performance.md, "Growth").
+    value; ``body`` the packed body map, the bulk of a file.  For a caller that wants the
+    check and the packing done where the tables are made, and the plain objects freed there
+    (the store and the autosaver take either form); the daemon hands over plain data, which
+    the writer thread packs, off the tick (docs/tables.md, "Saving").
     """
 
     meta: Mapping[str, Any]
