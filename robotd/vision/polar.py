@@ -26,7 +26,7 @@ with a floor (an outlier is possible); no detection multiplies the cells the cam
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -126,6 +126,12 @@ class PolarBeliefs:
         self._features: FloatArray = np.empty((5 + self._bands, self.cells))
         self._features[4] = 1.0
         self._directions = self._features[:2]  # (2, cells) views of the rows
+        # The cells in the current robot frame as (x, y, r^2, 1) rows: the view's test from a
+        # camera ahead of the centre is one product of these (see _visibility).
+        self._cartesian: FloatArray = np.empty((4, self.cells))
+        self._cartesian[3] = 1.0
+        self._r_cells: FloatArray = np.repeat(self.ring_centres_m, self.sectors)
+        self._r2_cells: FloatArray = self._r_cells ** 2
         self._log_r = self._features[2]
         self._quadratic = self._features[:5]
         self.reset()
@@ -203,7 +209,9 @@ class PolarBeliefs:
             spread = np.maximum(sigma_rings, 1e-3)[:, None]
             kernel = np.exp(-0.5 * ((index[None, :] - index[:, None]) / spread) ** 2)
             kernel /= kernel.sum(axis=1, keepdims=True)  # from ring s to ring d, mass kept
-            polar = np.einsum("ksb,sd->kdb", polar, kernel)
+            # polar[k, d, b] = sum_s kernel[s, d] polar[k, s, b]: a stacked matmul (BLAS),
+            # ~15x faster here than the same sum as an einsum.
+            polar = np.matmul(kernel.T, polar)
         self.p = np.ascontiguousarray(np.maximum(polar, 0.0).reshape(self.count, self.cells))
         self._var_heading_deg2 = 0.0
         self._var_shift_m2 = 0.0
@@ -247,19 +255,23 @@ class PolarBeliefs:
             return
         theta = math.radians(self._theta_deg)
         cos_t, sin_t = math.cos(theta), math.sin(theta)
-        features = self._features
+        features, cart = self._features, self._cartesian
         cos, sin, log_r = features[0], features[1], features[2]
         if self._tx_m == 0.0 and self._ty_m == 0.0:
             cos.reshape(self.rings, self.sectors)[:] = self._cos_b * cos_t + self._sin_b * sin_t
             sin.reshape(self.rings, self.sectors)[:] = self._sin_b * cos_t - self._cos_b * sin_t
             log_r[:] = self._log_rings
+            np.multiply(features[:2], self._r_cells, out=cart[:2])
+            cart[2] = self._r2_cells
         else:
             # Few numpy calls (each costs more than its arithmetic on this many cells).
             xy = self._gxy - np.array([[self._tx_m], [self._ty_m]])
-            r2 = np.einsum("ij,ij->j", xy, xy)
+            r2 = cart[2]
+            np.einsum("ij,ij->j", xy, xy, out=r2)
             np.maximum(r2, 1e-12, out=r2)
             turn = np.array([[cos_t, sin_t], [-sin_t, cos_t]])  # rotate by -theta
-            np.multiply(turn @ xy, r2 ** -0.5, out=features[:2])
+            np.matmul(turn, xy, out=cart[:2])
+            np.multiply(cart[:2], r2 ** -0.5, out=features[:2])
             np.log(r2, out=log_r)
             log_r *= 0.5
         np.multiply(log_r, log_r, out=features[3])
@@ -369,22 +381,33 @@ class PolarBeliefs:
                     forward_m: float) -> FloatArray:
         """How much each cell is inside the view (0..1, a one-cell ramp at the edges)."""
         centre = math.radians(centre_deg)
-        unit = np.array([math.cos(centre), math.sin(centre)])
-        if forward_m:
-            # The camera sits ahead of the robot's centre: bearings from there differ nearby.
-            r = np.exp(self._log_r)
-            x = r * self._directions[0] - forward_m
-            y = r * self._directions[1]
-            cos_off = (x * unit[0] + y * unit[1]) / np.maximum(np.hypot(x, y), 1e-6)
-        else:
-            cos_off = unit @ self._directions
+        u0, u1 = math.cos(centre), math.sin(centre)
         half = math.radians(hfov_deg / 2.0)
         ramp = math.radians(self.cell_deg / 2.0)
         lo, hi = math.cos(min(half + ramp, math.pi)), math.cos(max(half - ramp, 0.0))
-        inside = np.clip((cos_off - lo) * (1.0 / max(hi - lo, 1e-9)), 0.0, 1.0)
+        if forward_m:
+            # The camera sits forward_m ahead of the robot's centre (bearings from there differ
+            # nearby): the cell at (x, y) is at (x - f, y) from it, so the cosine of its angle
+            # off the view's centre u is (u0 x + u1 y - f u0) / sqrt(r^2 - 2 f x + f^2), both
+            # terms one product of the (x, y, r^2, 1) rows.
+            coefficients = np.array([[u0, u1, 0.0, -forward_m * u0],
+                                     [-2.0 * forward_m, 0.0, 1.0, forward_m * forward_m]])
+            cos_off, scratch = coefficients @ self._cartesian
+            np.maximum(scratch, 1e-12, out=scratch)
+            np.sqrt(scratch, out=scratch)
+            cos_off /= scratch
+        else:
+            cos_off = np.array([u0, u1]) @ self._directions
+            scratch = np.empty_like(cos_off)
+        cos_off -= lo
+        cos_off *= 1.0 / max(hi - lo, 1e-9)
+        inside = np.clip(cos_off, 0.0, 1.0, out=cos_off)
         if nearest_m is not None and nearest_m > 0:
-            inside *= np.clip((self._log_r - math.log(nearest_m)) / self._dlog + 0.5, 0.0, 1.0)
-        return np.asarray(inside, dtype=np.float64)
+            # Beyond the nearest floor the camera sees, with a one-ring ramp (in log-range).
+            np.multiply(self._log_r, 1.0 / self._dlog, out=scratch)
+            scratch += 0.5 - math.log(nearest_m) / self._dlog
+            inside *= np.clip(scratch, 0.0, 1.0, out=scratch)
+        return cast("FloatArray", inside)
 
     # --- reading the beliefs ----------------------------------------------------------------
 

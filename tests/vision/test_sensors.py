@@ -110,6 +110,39 @@ def test_negative_information_moves_mass_out_of_the_view() -> None:
     assert s2.states()["box"].bearing_deg == pytest.approx(5.0, abs=1.0)
 
 
+def _view_by_geometry(beliefs: PolarBeliefs, centre_deg: float, hfov_deg: float,
+                      nearest_m: float | None, forward_m: float) -> np.ndarray:
+    """The camera's view of each cell, from the cells' bearings and ranges, angle by angle."""
+    r = np.exp(beliefs.cell_log_ranges())
+    bearing = np.radians(beliefs.cell_bearings_deg())
+    x, y = r * np.cos(bearing) - forward_m, r * np.sin(bearing)
+    off_deg = np.degrees(np.abs(np.angle(np.exp(1j * (np.arctan2(y, x)
+                                                          - math.radians(centre_deg))))))
+    half, ramp = hfov_deg / 2.0, beliefs.cell_deg / 2.0
+    lo, hi = math.cos(math.radians(min(half + ramp, 180.0))), math.cos(math.radians(half - ramp))
+    inside = np.clip((np.cos(np.radians(off_deg)) - lo) / (hi - lo), 0.0, 1.0)
+    if nearest_m is not None:
+        inside *= np.clip(np.log(r / nearest_m) / beliefs._dlog + 0.5, 0.0, 1.0)
+    return np.asarray(inside, dtype=np.float64)
+
+
+@pytest.mark.parametrize("forward_m", [0.0, 0.08])
+@pytest.mark.parametrize("nearest_m", [None, 0.3])
+def test_the_view_is_where_the_camera_looks_from_any_pending_motion(
+        forward_m: float, nearest_m: float | None) -> None:
+    beliefs = PolarBeliefs(FilterConfig(), 3)
+    rng = np.random.default_rng(7)
+    for step in range(40):
+        if step % 3:  # now and then the pose is the grid's own (no pending translation)
+            beliefs.predict(float(rng.uniform(-30, 60)), float(rng.uniform(-10, 10)),
+                            float(rng.uniform(-20, 20)))
+        centre, hfov = float(rng.uniform(-170, 170)), float(rng.uniform(30, 90))
+        want = _view_by_geometry(beliefs, centre, hfov, nearest_m, forward_m)  # (frames it)
+        got = beliefs._visibility(centre, hfov, nearest_m, forward_m)
+        np.testing.assert_allclose(got, want, atol=1e-9)
+        assert 0.05 < float(got.mean()) < 0.5  # some of the grid is in view, most is not
+
+
 def test_negative_information_spares_what_is_too_close_to_see() -> None:
     s = sensors()
     observe(s, [det("box", 0.0, 0.12)])  # closer than the floor the camera sees
