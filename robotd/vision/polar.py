@@ -418,17 +418,25 @@ class PolarBeliefs:
         which keeps the mean bearing exact whatever the pending motion.  (For telemetry: a
         few tens of microseconds.)
         """
-        fb = self.cell_bearings_deg() / self.cell_deg + self._zero_sector
+        self._frame()
+        fb = np.arctan2(self._directions[1], self._directions[0])
+        fb *= 180.0 / math.pi / self.cell_deg
+        fb += self._zero_sector
         j0f = np.floor(fb)
-        a = fb - j0f
-        j0 = j0f.astype(np.intp) % self.sectors
-        j1 = (j0 + 1) % self.sectors
-        index = np.concatenate([j0[None, :] + self._offsets_b, j1[None, :] + self._offsets_b],
-                               axis=1)
-        weights = np.concatenate([self.p * (1.0 - a), self.p * a], axis=1)
-        marginal = np.bincount(index.ravel(), weights=weights.ravel(),
-                               minlength=self.count * self.sectors)
-        return marginal.astype(np.float64, copy=False).reshape(self.count, self.sectors)
+        fb -= j0f  # now the share of the upper sector
+        j0 = j0f.astype(np.intp)
+        j0 %= self.sectors
+        index = (j0[None, :] + self._offsets_b).ravel()
+        upper = self.p * fb
+        lower = self.p - upper
+        size = self.count * self.sectors
+        marginal = np.bincount(index, weights=lower.ravel(), minlength=size).reshape(
+            self.count, self.sectors)
+        spill = np.bincount(index, weights=upper.ravel(), minlength=size).reshape(
+            self.count, self.sectors)
+        marginal[:, 1:] += spill[:, :-1]  # sector j's upper share goes to j + 1 ...
+        marginal[:, 0] += spill[:, -1]  # ... and the last sector's round to the first
+        return cast("FloatArray", marginal)
 
     def readouts(self) -> list[Readout]:
         """Most likely bearing, certainty and distance of every object (cached).
