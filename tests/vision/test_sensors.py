@@ -260,3 +260,25 @@ def test_telemetry_is_small_plain_data() -> None:
     assert fields["detections"][0]["label"] == "box"
     marginal = s.bearing_beliefs()["box"]
     assert len(marginal) == 72 and sum(marginal) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(("sector", "turn_deg", "expected"), [
+    (40, 1.0, {39: 0.2, 40: 0.8}),  # 20 deg turned to 19 deg: between 15 and 20
+    (71, -2.5, {71: 0.5, 0: 0.5}),  # 175 deg turned to 177.5: round past 180 to sector 0
+    (0, 2.5, {71: 0.5, 0: 0.5}),  # -180 deg turned to 177.5 the other way
+])
+def test_a_bearing_marginal_splits_each_cell_between_its_two_sectors(
+        sector: int, turn_deg: float, expected: dict[int, float]) -> None:
+    beliefs = PolarBeliefs(FilterConfig(), 2)
+    beliefs.p[:] = 0.0
+    ring = 5
+    beliefs.p[0, ring * beliefs.sectors + sector] = 1.0
+    beliefs.p[1, :] = 1.0 / beliefs.cells  # the other object: uniform stays uniform
+    beliefs.predict(0.0, 0.0, turn_deg)
+    marginal = beliefs.bearing_marginals()
+    want = np.zeros(beliefs.sectors)
+    for j, share in expected.items():
+        want[j] = share
+    np.testing.assert_allclose(marginal[0], want, atol=1e-9)
+    np.testing.assert_allclose(marginal[1], np.full(beliefs.sectors, 1.0 / beliefs.sectors),
+                               rtol=1e-9)
