@@ -485,6 +485,14 @@ class AsmConfig:
     # The bump reflex: pressed against something that does not give way (not the box), the
     # robot turns away on the spot for this many steps, whatever the pattern (0: no reflex).
     bump_reflex_steps: int = 3
+    # A learned pattern's failure state (move-to-the-position's: touching the box in front):
+    # the reward of the terminal transition into it (0: no better or worse than any step; a
+    # negative value makes running into the box cost more than a step that gets nowhere).
+    failure_reward: float = 0.0
+    # When a firing fails: "state", whenever it is in its failure state after its first
+    # primitive; "entry", only on entering it (a firing that starts against the box, as one
+    # handed over by a push that lost the line, fails only once it has left it and comes back).
+    failure_trigger: Literal["state", "entry"] = "state"
     gaze_dwell_s: float = 0.6  # how long the head looks at one object before the other
     search_pan_speed_deg_s: float = 120.0
     charged_fraction: float = 0.95  # the charging task is satisfied at this charge
@@ -540,6 +548,8 @@ class AsmConfig:
                self.position_distance_m, "must be in (0, 3]")
         _check(0 <= self.bump_reflex_steps <= 20, "bump_reflex_steps", self.bump_reflex_steps,
                "must be in [0, 20]")
+        _check(math.isfinite(self.failure_reward) and -10 <= self.failure_reward <= 0,
+               "failure_reward", self.failure_reward, "must be in [-10, 0]")
         _check(1 <= self.pattern_step_limit <= 10000, "pattern_step_limit",
                self.pattern_step_limit, "must be in [1, 10000]")
         _check(0 < self.gaze_dwell_s <= 10, "gaze_dwell_s", self.gaze_dwell_s,

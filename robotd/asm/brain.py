@@ -81,7 +81,9 @@ class AsmBrain:
         self.layer = ActionPatternLayer(self.primitives, self.patterns, gaze,
                                         learning=mode == "learn",
                                         step_limit=asm.pattern_step_limit,
-                                        reflex_steps=asm.bump_reflex_steps)
+                                        reflex_steps=asm.bump_reflex_steps,
+                                        failure_reward=asm.failure_reward,
+                                        failure_trigger=asm.failure_trigger)
         self.plan: ReactivePlan = build_plan(self.plan_kind, asm)
         plan_kind = "spql" if self.learner_kind == "hand" else self.learner_kind
         # The plan learner has its own step size and discount, and SPQL's full boost (eta

@@ -59,7 +59,8 @@ class ActionPatternLayer:
 
     def __init__(self, primitives: PrimitiveSet, patterns: Mapping[str, ActionPattern],
                  gaze: GazeController, *, learning: bool, step_limit: int,
-                 reflex_steps: int = 0) -> None:
+                 reflex_steps: int = 0, failure_reward: float = 0.0,
+                 failure_trigger: str = "state") -> None:
         self.primitives = primitives
         self.patterns = dict(patterns)
         self.gaze = gaze
@@ -87,6 +88,12 @@ class ActionPatternLayer:
         self._reflex_left = 0
         self._reflex_turn = "turnL"
         self.reflexes = 0
+        #: the reward of a transition into a pattern's failure state (see :meth:`_boundary`)
+        self.failure_reward = failure_reward
+        if failure_trigger not in ("state", "entry"):
+            raise ValueError(f"failure_trigger {failure_trigger!r}: must be 'state' or 'entry'")
+        self.failure_trigger = failure_trigger
+        self._failure_armed = True  # "entry": the firing has been out of its failure state
 
     def _open_journal(self, pattern: ActionPattern) -> None:
         if self.learning and self.episodic and pattern.learned:
@@ -150,6 +157,8 @@ class ActionPatternLayer:
         self.status = PatternStatus.RUNNING
         self._open_journal(self.patterns[name])
         self._steps_this_firing = 0
+        self._failure_armed = (self.failure_trigger == "state"
+                               or not self.patterns[name].failed(percept))
         self._until_s = float("-inf")  # choose at once
         self.activations[name] += 1
 
@@ -184,8 +193,8 @@ class ActionPatternLayer:
         state, action = self._pending
         self._pending = None
         if self.learning and pattern.learned:
-            pattern.learn(state, action, 1.0 if reached else 0.0, pattern.state(percept),
-                          reached or failed)
+            reward = 1.0 if reached else self.failure_reward if failed else 0.0
+            pattern.learn(state, action, reward, pattern.state(percept), reached or failed)
 
     def tick(self, percept: Percept) -> LayerTick:
         """Hold the current primitive, or, at a boundary, reward, learn and choose anew."""
@@ -208,7 +217,14 @@ class ActionPatternLayer:
         # A failure is what this firing's own primitive led to: a pattern fired in its failure
         # state (move-to, started touching the box) acts first, or it would give up at once,
         # be fired again at once, and the robot would stand there for the rest of the trial.
-        if self._steps_this_firing > 0 and pattern.failed(percept):
+        # With ``failure_trigger = "entry"`` a firing that started in its failure state (a
+        # push that lost the line hands move-to a robot against the box) fails only once it
+        # has left it and runs into it again: it did not run into the box, and every one of its
+        # first primitives failing would teach nothing (each action ends the firing at once).
+        failed = pattern.failed(percept)
+        if not failed:
+            self._failure_armed = True
+        if self._steps_this_firing > 0 and failed and self._failure_armed:
             self._close_pending(percept, reached=False, failed=True)
             self._close_journal(True)
             self.failures[pattern.name] += 1

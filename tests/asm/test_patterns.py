@@ -281,3 +281,61 @@ def test_a_pattern_fired_in_its_failure_state_acts_before_it_can_fail() -> None:
         assert out.status is PatternStatus.GAVE_UP
     assert layer.steps["p"] == 3 and layer.failures["p"] == 3
     assert learner.n_steps == 3  # each firing's one primitive was learned from (terminal)
+
+
+def _failing_pattern(learner: SPQL) -> LearnedPattern:
+    pattern = LearnedPattern("p", lambda p: "s" if p.band("box") != 0 else "hit",
+                             lambda p: False, learner)
+    pattern.failure_fn = lambda p: p.band("box") == 0
+    return pattern
+
+
+def test_the_failure_reward_is_the_reward_of_the_terminal_transition() -> None:
+    learner = SPQL(n_actions=len(PRIMITIVES), seed=0, q_init=0.0, alpha=0.5)
+    gaze = GazeController(pan_min_deg=-90, pan_max_deg=90, tilt_deg=-20, dwell_s=0.6)
+    layer = ActionPatternLayer(PRIMITIVES, {"p": _failing_pattern(learner)}, gaze,
+                               learning=True, step_limit=5, failure_reward=-1.0)
+    layer.fire("p", percept(0.0, box=(0.0, 1.0)))
+    action = layer.tick(percept(0.0, box=(0.0, 1.0))).command.action
+    out = layer.tick(percept(0.5, box=(0.0, 0.1)))
+    assert out.status is PatternStatus.GAVE_UP and layer.failures["p"] == 1
+    assert learner.q_values("s")[PRIMITIVES.index(action)] == pytest.approx(-0.5)
+
+
+def test_failure_on_entry_lets_a_firing_that_starts_in_its_failure_state_leave_it() -> None:
+    learner = SPQL(n_actions=len(PRIMITIVES), seed=0, q_init=0.5)
+    gaze = GazeController(pan_min_deg=-90, pan_max_deg=90, tilt_deg=-20, dwell_s=0.6)
+    layer = ActionPatternLayer(PRIMITIVES, {"p": _failing_pattern(learner)}, gaze,
+                               learning=True, step_limit=100, failure_trigger="entry")
+    touching = percept(0.0, box=(0.0, 0.1))
+    layer.fire("p", touching)
+    for i in range(4):  # against the box from the start: no failure, however long
+        out = layer.tick(dataclasses.replace(touching, now_s=i * 0.5))
+        assert out.status is PatternStatus.RUNNING
+    assert layer.failures["p"] == 0
+    layer.tick(percept(2.0, box=(0.0, 1.0)))  # it got away from the box ...
+    out = layer.tick(percept(2.5, box=(0.0, 0.1)))  # ... and ran into it: that fails
+    assert out.status is PatternStatus.GAVE_UP and layer.failures["p"] == 1
+
+
+def test_failure_on_entry_still_fails_a_firing_that_starts_clear_of_the_box() -> None:
+    learner = SPQL(n_actions=len(PRIMITIVES), seed=0, q_init=0.5)
+    gaze = GazeController(pan_min_deg=-90, pan_max_deg=90, tilt_deg=-20, dwell_s=0.6)
+    layer = ActionPatternLayer(PRIMITIVES, {"p": _failing_pattern(learner)}, gaze,
+                               learning=True, step_limit=100, failure_trigger="entry")
+    layer.fire("p", percept(0.0, box=(0.0, 1.0)))
+    layer.tick(percept(0.0, box=(0.0, 1.0)))
+    out = layer.tick(percept(0.5, box=(0.0, 0.1)))
+    assert out.status is PatternStatus.GAVE_UP and layer.failures["p"] == 1
+
+
+def test_the_failure_options_are_checked() -> None:
+    gaze = GazeController(pan_min_deg=-90, pan_max_deg=90, tilt_deg=-20, dwell_s=0.6)
+    with pytest.raises(ValueError, match="failure_trigger"):
+        ActionPatternLayer(PRIMITIVES, {}, gaze, learning=True, step_limit=5,
+                           failure_trigger="enter")
+    with pytest.raises(ValueError, match="failure_reward"):
+        AsmConfig(failure_reward=1.0)
+    with pytest.raises(ValueError, match="failure_reward"):
+        AsmConfig(failure_reward=float("nan"))
+    assert AsmConfig().failure_reward == 0.0 and AsmConfig().failure_trigger == "state"
