@@ -492,7 +492,7 @@ class AsmConfig:
     # When a firing fails: "state", whenever it is in its failure state after its first
     # primitive; "entry", only on entering it (a firing that starts against the box, as one
     # handed over by a push that lost the line, fails only once it has left it and comes back).
-    failure_trigger: Literal["state", "entry"] = "state"
+    failure_trigger: Literal["state", "entry"] = "entry"
     gaze_dwell_s: float = 0.6  # how long the head looks at one object before the other
     search_pan_speed_deg_s: float = 120.0
     charged_fraction: float = 0.95  # the charging task is satisfied at this charge

@@ -60,7 +60,7 @@ class ActionPatternLayer:
     def __init__(self, primitives: PrimitiveSet, patterns: Mapping[str, ActionPattern],
                  gaze: GazeController, *, learning: bool, step_limit: int,
                  reflex_steps: int = 0, failure_reward: float = 0.0,
-                 failure_trigger: str = "state") -> None:
+                 failure_trigger: str = "entry") -> None:
         self.primitives = primitives
         self.patterns = dict(patterns)
         self.gaze = gaze

@@ -24,10 +24,11 @@ PRIMITIVES = PrimitiveSet.from_config(ActionsConfig())
 GEO = PbigGeometry(AsmConfig())
 
 
-def make_layer(patterns, *, learning: bool = True, step_limit: int = 5) -> ActionPatternLayer:
+def make_layer(patterns, *, learning: bool = True, step_limit: int = 5,
+               failure_trigger: str = "entry") -> ActionPatternLayer:
     gaze = GazeController(pan_min_deg=-90, pan_max_deg=90, tilt_deg=-20, dwell_s=0.6)
     return ActionPatternLayer(PRIMITIVES, patterns, gaze, learning=learning,
-                              step_limit=step_limit)
+                              step_limit=step_limit, failure_trigger=failure_trigger)
 
 
 def test_primitives_follow_the_config_order_and_validate() -> None:
@@ -267,11 +268,12 @@ def test_a_failure_state_ends_the_firing_as_a_terminal_transition_without_reward
 
 
 def test_a_pattern_fired_in_its_failure_state_acts_before_it_can_fail() -> None:
+    # failure_trigger = "state" (the default is "entry": such a firing would not fail at all)
     learner = SPQL(n_actions=len(PRIMITIVES), seed=0, q_init=0.5)
     pattern = LearnedPattern("p", lambda p: "s" if p.band("box") != 0 else "hit",
                              lambda p: False, learner)
     pattern.failure_fn = lambda p: p.band("box") == 0
-    layer = make_layer({"p": pattern}, step_limit=100)
+    layer = make_layer({"p": pattern}, step_limit=100, failure_trigger="state")
     touching = percept(0.0, box=(0.0, 0.1))
     for i in range(3):  # fired again and again against the box, as a fixed plan would
         layer.fire("p", dataclasses.replace(touching, now_s=float(i)))
@@ -338,4 +340,4 @@ def test_the_failure_options_are_checked() -> None:
         AsmConfig(failure_reward=1.0)
     with pytest.raises(ValueError, match="failure_reward"):
         AsmConfig(failure_reward=float("nan"))
-    assert AsmConfig().failure_reward == 0.0 and AsmConfig().failure_trigger == "state"
+    assert AsmConfig().failure_reward == 0.0 and AsmConfig().failure_trigger == "entry"
