@@ -347,7 +347,10 @@ def test_fuzzed_requests_always_get_a_map_reply_and_never_raise(fuzz_target, fra
     while reply is None and time.monotonic() < deadline:
         start = time.perf_counter()
         server.poll()  # must not raise, whatever arrived
-        assert time.perf_counter() - start < 0.1
+        # ... nor wait on the socket: a poll is microseconds; 0.5 s leaves room for a time
+        # slice lost on a loaded machine (0.116 s seen once in CI with 3 processes on 2 cores)
+        # and still catches any receive timeout or blocking read.
+        assert time.perf_counter() - start < 0.5
         if dealer.poll(5):
             reply = dealer.recv_multipart()
     assert reply is not None, frames
