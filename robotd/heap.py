@@ -5,7 +5,7 @@ bytes), and glibc's ``free`` returns memory to the kernel only from the top of i
 pages freed in the middle stay resident, and each save, as the tables grow, leaves a little
 more of them behind.  ``malloc_trim(0)`` also releases the free pages in the middle
 (``madvise(MADV_DONTNEED)``): measured over 100k ticks of learning (``robotd bench --only
-growth``, the same tables every run), the resident set grew +0.40 to +0.93 MB with a trim
+growth``, the same tables every run), the resident set grew +0.40 to +1.06 MB with a trim
 after every save against +1.25 and +1.30 MB without (docs/performance.md, "Growth").
 
 The trim walks the heap under glibc's arena locks, so it is called from the writer thread,
