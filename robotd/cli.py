@@ -196,6 +196,8 @@ def _add_experiment_command(experiment: argparse.ArgumentParser) -> None:
     pbig.add_argument("--tables", metavar="FILE", help="start from these learned tables")
     pbig.add_argument("--no-learn", action="store_true", help="use the tables, learn nothing")
     pbig.add_argument("--save-tables", metavar="FILE", help="write the learned tables here")
+    pbig.add_argument("--force", action="store_true",
+                      help="let --save-tables overwrite an existing file")
     pbig.add_argument("--json", action="store_true")
     pbig.add_argument("--plot", metavar="OUT.png", help="draw the learning curves")
     pbig.set_defaults(handler=_handler("robotd.experiments.pbig:cmd_pbig"))

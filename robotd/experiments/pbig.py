@@ -55,7 +55,7 @@ def _load_tables(path: str, brain: AsmBrain) -> None:
 
 def run_seed(config: Config, *, learner: str, trials: int, starts: int, seed: int,
              tables: str | None = None, learn: bool = True, save_tables: str | None = None,
-             ) -> dict[str, Any]:
+             force: bool = False) -> dict[str, Any]:
     """One robot, from scratch (or from ``tables``), through the trials and the evaluation."""
     config = _experiment_config(config, learner)
     config = with_overrides(config, run={"seed": seed})
@@ -81,8 +81,9 @@ def run_seed(config: Config, *, learner: str, trials: int, starts: int, seed: in
         from robotd.persist import TableSet, write_tables_file
 
         state = brain.state_dict()
-        write_tables_file(save_tables, TableSet(state["tables"], state["plan"],
-                                                brain.signature(), robot_id=f"sim-{seed}"))
+        learned = TableSet(state["tables"], state["plan"], brain.signature(),
+                           robot_id=f"sim-{seed}")
+        write_tables_file(save_tables, learned, force=force)
     return _summarise(learner, seed, trial_results, eval_results, starts)
 
 
@@ -159,11 +160,11 @@ def _median_report(runs: list[dict[str, Any]]) -> dict[str, Any]:
 def run_experiment(config: Config, *, learner: str, trials: int, starts: int, seed: int,
                    seeds: int = 1, tables: str | None = None, learn: bool = True,
                    save_tables: str | None = None, workers: int | None = None,
-                   progress: Progress | None = None) -> dict[str, Any]:
+                   progress: Progress | None = None, force: bool = False) -> dict[str, Any]:
     """Every seed (in parallel processes when there are several), and the medians."""
     if seeds == 1:
         run = run_seed(config, learner=learner, trials=trials, starts=starts, seed=seed,
-                       tables=tables, learn=learn, save_tables=save_tables)
+                       tables=tables, learn=learn, save_tables=save_tables, force=force)
         if progress is not None:
             progress.advance()
         return run
@@ -227,6 +228,9 @@ def cmd_pbig(args: argparse.Namespace) -> int:
             raise UsageError("--save-tables keeps one robot's tables: give it with one seed "
                              f"(--seeds 1), not {args.seeds}")
         check_output_file("--save-tables", args.save_tables)
+        from robotd.persist.transfer import check_tables_output
+
+        check_tables_output(args.save_tables, force=args.force)
     config = load_config(args.config)
     # The command line over the config file: [learn] learner and [run] seed are the defaults.
     learner = args.learner if args.learner is not None else config.learn.learner
@@ -237,7 +241,8 @@ def cmd_pbig(args: argparse.Namespace) -> int:
     report = run_experiment(config, learner=learner, trials=args.trials,
                             starts=args.starts, seed=seed, seeds=args.seeds,
                             tables=args.tables, learn=not args.no_learn,
-                            save_tables=args.save_tables, progress=progress)
+                            save_tables=args.save_tables, progress=progress,
+                            force=args.force)
     progress.close()
     if args.plot:
         _plot(report, args.plot)

@@ -10,6 +10,7 @@ reads, and learned in the same state and action spaces as the tables already her
 from __future__ import annotations
 
 import os
+import stat
 import sys
 import time
 from pathlib import Path
@@ -20,7 +21,7 @@ from robotd.persist.format import TableFile, TableSet, encode, read_file
 from robotd.persist.fsutil import publish
 from robotd.persist.merge import MergeReport, merge_tables
 from robotd.persist.signature import check_signature
-from robotd.persist.store import SaveResult, TableStore
+from robotd.persist.store import LOCK_NAME, TABLES_NAME, SaveResult, TableStore
 from robotd.records import record
 
 ImportMode = Literal["replace", "merge"]
@@ -47,15 +48,14 @@ def export_tables(state_dir: str | os.PathLike[str], output: str, *,
     store = TableStore(state_dir)
     if not store.state_dir.is_dir():
         raise TableError(f"{store.state_dir}: no such state directory")
+    target: Path | None = None
     if output != "-":
-        target = Path(output)
-        if target.resolve().parent == store.state_dir.resolve():
+        if Path(output).resolve().parent == store.state_dir.resolve():
             raise TableError(f"{output}: is in the state directory {store.state_dir}; the "
                              "daemon's files there are its own (export to another folder)")
-        if target.exists() and not target.is_dir() and not force:
-            raise TableError(f"{output}: exists; give --force to overwrite it")
+        target = check_tables_output(output, force=force, stdout_hint=True)
     loaded, data, from_backup = store.read_current()  # the very bytes that were verified
-    if output == "-":
+    if target is None:
         try:
             sys.stdout.buffer.write(data)
             sys.stdout.buffer.flush()
@@ -67,14 +67,47 @@ def export_tables(state_dir: str | os.PathLike[str], output: str, *,
             raise TableError(f"standard output: the export was not written whole: "
                              f"{exc.strerror or exc}") from None
     else:
-        target = Path(output)
-        if target.is_dir():
-            raise TableError(f"{output}: is a directory; give a file name")
         try:
             publish(data, target, mode=0o644)
         except OSError as exc:
             raise TableError(f"{output}: cannot write: {exc.strerror or exc}") from None
     return ExportResult(file=loaded, output=output, from_backup=from_backup)
+
+
+def check_tables_output(output: str | os.PathLike[str], *, force: bool,
+                        stdout_hint: bool = False) -> Path:
+    """Where a tables file for ``output`` may be written; TableError if nowhere.
+
+    The file is written to a temporary name and renamed over the target, which replaces
+    whatever is there: so only a regular file may be overwritten (and only with ``force``),
+    never a device, a FIFO or a socket, and never a state directory's own files (a running
+    daemon's newest generation would be lost).  A symbolic link is followed: the file it
+    names is replaced, and the link stays.
+    """
+    name = os.fspath(output)
+    path = Path(output)
+    try:
+        info = os.stat(path)  # follows links: what a write would reach
+    except FileNotFoundError:
+        info = None
+    except OSError as exc:
+        raise TableError(f"{name}: cannot write: {exc.strerror or exc}") from None
+    if info is not None:
+        if stat.S_ISDIR(info.st_mode):
+            raise TableError(f"{name}: is a directory; give a file name")
+        if not stat.S_ISREG(info.st_mode):
+            hint = " (-o - writes to standard output)" if stdout_hint else ""
+            raise TableError(f"{name}: is not a regular file (a device, a FIFO or a socket): "
+                             f"a tables file is written only to a file of its own{hint}")
+    real = path.resolve()
+    folder = real.parent
+    in_store = (folder / LOCK_NAME).exists() or (folder / TABLES_NAME).exists()
+    if in_store and (real.name.startswith(TABLES_NAME) or real.name == LOCK_NAME):
+        raise TableError(f"{name}: is a file of the state directory {folder}: the "
+                         "daemon's own (tables import takes a file into a robot)")
+    if info is not None and not force:
+        raise TableError(f"{name}: exists; give --force to overwrite it")
+    return real
 
 
 def _refuse_second_merge(current: TableFile, incoming: TableFile,
@@ -107,15 +140,16 @@ def _refuse_second_merge(current: TableFile, incoming: TableFile,
 
 
 def write_tables_file(path: str | os.PathLike[str], tables: TableSet, *,
-                      generation: int = 1) -> int:
+                      generation: int = 1, force: bool = False) -> int:
     """Write ``tables`` as a standalone tables file (atomically); returns its size in bytes.
 
     For tools that produce tables outside a state directory (``experiment pbig
-    --save-tables``); ``tables import`` takes such a file into a robot.
+    --save-tables``); ``tables import`` takes such a file into a robot.  An existing file
+    is overwritten only with ``force`` (:func:`check_tables_output` says what never is).
     """
+    target = check_tables_output(path, force=force)
     now_s = time.time()
     data = encode(tables, generation=generation, created_s=now_s, saved_s=now_s)
-    target = Path(path)
     try:
         publish(data, target, mode=0o644)
     except OSError as exc:

@@ -44,6 +44,21 @@ def test_bad_arguments_are_one_line_and_exit_2(args: list[str], message: str) ->
     assert message in result.stderr and "Traceback" not in result.stderr
 
 
+def test_save_tables_never_replaces_a_file_unasked_nor_a_robots_own(tmp_path: Path) -> None:
+    mine = tmp_path / "mine.rbt"
+    mine.write_bytes(b"mine")
+    state_dir = tmp_path / "robot"
+    state_dir.mkdir()
+    (state_dir / "tables.lock").write_bytes(b"")
+    for target, extra, message in ((mine, [], "exists; give --force"),
+                                   (state_dir / "tables.rbt", ["--force"], "state directory")):
+        result = robotd("experiment", "pbig", "--save-tables", str(target), *extra,
+                        timeout=60)
+        assert result.returncode == 2, result.stderr
+        assert message in result.stderr and "Traceback" not in result.stderr
+    assert mine.read_bytes() == b"mine" and not (state_dir / "tables.rbt").exists()
+
+
 def test_tables_learned_by_one_robot_do_the_task_on_another(tmp_path: Path,
                                                             small_config: Path) -> None:
     learned = tmp_path / "a.rbt"

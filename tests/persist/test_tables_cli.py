@@ -262,6 +262,45 @@ def test_export_never_overwrites_the_state_dirs_files_nor_a_file_without_force(
     assert code == 0 and out.read_bytes() == (robot_a / "tables.rbt").read_bytes()
 
 
+def test_export_writes_only_to_a_regular_file_and_follows_a_link(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    to_fifo = tmp_path / "to-fifo"
+    to_fifo.symlink_to(fifo)
+    for target in (fifo, to_fifo):  # renamed over, a FIFO (or a device) would be replaced
+        code, _, err = _run(capsys, "tables", "export", "--state-dir", str(robot_a),
+                            "-o", str(target), "--force")
+        assert code == 2 and "is not a regular file" in err and "-o -" in err
+    assert fifo.is_fifo() and to_fifo.is_symlink()
+    real = tmp_path / "real.rbt"
+    real.write_bytes(b"old")
+    link = tmp_path / "link.rbt"
+    link.symlink_to(real)
+    code, _, _ = _run(capsys, "tables", "export", "--state-dir", str(robot_a), "-o", str(link),
+                      "--force")
+    assert code == 0 and link.is_symlink()  # the link stays, the file it names is new
+    assert real.read_bytes() == (robot_a / "tables.rbt").read_bytes()
+
+
+def test_tables_written_outside_a_store_never_replace_a_robots_files(
+        robot_a: Path, tmp_path: Path) -> None:
+    from robotd.errors import TableError
+
+    before = {p.name: p.read_bytes() for p in robot_a.iterdir() if p.is_file()}
+    for name in ("tables.rbt", "tables.rbt.prev"):
+        with pytest.raises(TableError, match="state directory"):
+            write_tables_file(robot_a / name, make_tables(9), force=True)
+    assert {p.name: p.read_bytes() for p in robot_a.iterdir() if p.is_file()} == before
+    mine = tmp_path / "mine.rbt"
+    mine.write_bytes(b"mine")
+    with pytest.raises(TableError, match="exists; give --force"):
+        write_tables_file(mine, make_tables(9))
+    assert mine.read_bytes() == b"mine"
+    write_tables_file(mine, make_tables(9), force=True)
+    assert read_file(mine).tables.robot_id == make_tables(9).robot_id
+
+
 def test_merging_a_robots_own_tables_back_is_refused(
         robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     own = tmp_path / "own.rbt"
