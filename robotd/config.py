@@ -584,16 +584,21 @@ class AsmConfig:
         _check(0 < self.plan_gamma < 1, "plan_gamma", self.plan_gamma, "must be in (0, 1)")
 
 
+#: the largest seed: every seed derived from it (a learner's, the simulator's) fits the
+#: tables' 64-bit integers, and numpy's legacy seeding takes it too
+MAX_SEED = 2**32 - 1
+
+
 @record(frozen=True)
 class RunConfig:
     """How the daemon runs: learning online or only using what it has learned."""
 
     mode: Literal["learn", "run"] = "learn"
-    seed: int = 0
+    seed: int = 0  # of every random choice (the learners, the simulator), 0 .. 2^32 - 1
     episode_timeout_s: float = 120.0  # simulator only: a learning episode's time limit
 
     def __post_init__(self) -> None:
-        _check(self.seed >= 0, "seed", self.seed, "must not be negative")
+        _check(0 <= self.seed <= MAX_SEED, "seed", self.seed, f"must be in [0, {MAX_SEED}]")
         _positive(self, "episode_timeout_s")
 
 

@@ -108,6 +108,8 @@ def test_overrides_are_validated() -> None:
     assert config.run.seed == 4
     with pytest.raises(ConfigError, match=r"\[run\] seed = -1"):
         with_overrides(Config(), run={"seed": -1})
+    with pytest.raises(ConfigError, match=r"\[run\] seed = 18446744073709551615.*4294967295"):
+        with_overrides(Config(), run={"seed": 2**64 - 1})
 
 
 def test_the_deploy_example_config_is_valid() -> None:

@@ -27,7 +27,7 @@ from robotd.config import Config, load_config, with_overrides
 from robotd.errors import UsageError
 from robotd.experiments.episodes import EpisodeResult, SimRunner
 from robotd.experiments.progress import Progress
-from robotd.experiments.seeds import run_seeds
+from robotd.experiments.seeds import check_seeds, run_seeds
 from robotd.experiments.simurl import experiment_url
 from robotd.plotpath import check_output_file, check_plot_path
 
@@ -211,10 +211,7 @@ def cmd_pbig(args: argparse.Namespace) -> int:
         raise UsageError(f"--trials must be in [1, 1000], got {args.trials}")
     if args.starts < 1:
         raise UsageError(f"--starts must be at least 1, got {args.starts}")
-    if args.seeds < 1:
-        raise UsageError(f"--seeds must be at least 1, got {args.seeds}")
-    if args.seed is not None and args.seed < 0:
-        raise UsageError(f"--seed must not be negative, got {args.seed}")
+    check_seeds(args.seed if args.seed is not None else 0, args.seeds)
     if args.tables is not None and not Path(args.tables).is_file():
         raise UsageError(f"{args.tables}: no such tables file")
     if args.starts > 2:
@@ -235,6 +232,7 @@ def cmd_pbig(args: argparse.Namespace) -> int:
     # The command line over the config file: [learn] learner and [run] seed are the defaults.
     learner = args.learner if args.learner is not None else config.learn.learner
     seed = args.seed if args.seed is not None else config.run.seed
+    check_seeds(seed, args.seeds)
     if args.no_learn and args.tables is None and learner != "hand":
         raise UsageError("--no-learn needs --tables FILE (or --learner hand)")
     progress = Progress(args.seeds, f"pbig/{learner}")

@@ -38,7 +38,7 @@ from robotd.config import Config, load_config, with_overrides
 from robotd.errors import HalError, UsageError
 from robotd.experiments.episodes import SimRunner
 from robotd.experiments.progress import Progress
-from robotd.experiments.seeds import run_seeds
+from robotd.experiments.seeds import check_seeds, run_seeds
 from robotd.experiments.simurl import experiment_url
 from robotd.hal.bundle import Outcome
 from robotd.records import record
@@ -294,12 +294,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
     """``robotd experiment plan``."""
     if not 1 <= args.trials <= 100:
         raise UsageError(f"--trials must be in [1, 100], got {args.trials}")
-    if args.seeds < 1:
-        raise UsageError(f"--seeds must be at least 1, got {args.seeds}")
-    if args.seed is not None and args.seed < 0:
-        raise UsageError(f"--seed must not be negative, got {args.seed}")
+    check_seeds(args.seed if args.seed is not None else 0, args.seeds)
     config = load_config(args.config)
     seed = args.seed if args.seed is not None else config.run.seed  # [run] seed by default
+    check_seeds(seed, args.seeds)
     progress = Progress(args.seeds, "plan")
     report = run_experiment(config, trials=args.trials, seed=seed, seeds=args.seeds,
                             progress=progress)

@@ -7,9 +7,21 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
+from robotd.config import MAX_SEED
+from robotd.errors import UsageError
 from robotd.experiments.progress import Progress
 
 SeedRun = Callable[..., dict[str, Any]]
+
+
+def check_seeds(seed: int, seeds: int) -> None:
+    """UsageError unless ``seed .. seed + seeds - 1`` are all seeds (checked before any runs)."""
+    if seeds < 1:
+        raise UsageError(f"--seeds must be at least 1, got {seeds}")
+    if not 0 <= seed <= MAX_SEED:
+        raise UsageError(f"--seed must be in [0, {MAX_SEED}], got {seed}")
+    if seed + seeds - 1 > MAX_SEED:
+        raise UsageError(f"--seed {seed} --seeds {seeds}: the seeds would run past {MAX_SEED}")
 
 
 def run_seeds(run_seed: SeedRun, *, seed: int, seeds: int, workers: int | None = None,

@@ -28,6 +28,10 @@ def small_config(tmp_path: Path) -> Path:
 @pytest.mark.parametrize(("args", "message"), [
     (["--trials", "0"], "--trials must be in [1, 1000]"),
     (["--seeds", "0"], "--seeds must be at least 1"),
+    (["--seed", "-1"], "--seed must be in [0, 4294967295]"),
+    # a seed the tables could not store would lose the run at its end (or later, in a save)
+    (["--seed", "18446744073709551615"], "--seed must be in [0, 4294967295]"),
+    (["--seed", "4294967295", "--seeds", "2"], "the seeds would run past 4294967295"),
     (["--no-learn"], "--no-learn needs --tables FILE"),
     (["--tables", "/nonexistent.rbt"], "no such tables file"),
     (["--learner", "sarsa"], "invalid choice"),
