@@ -17,6 +17,7 @@ from collections.abc import Mapping
 from typing import Any, cast
 
 from robotd.config import load_config
+from robotd.errors import UsageError
 from robotd.persist.diff import diff_tables
 from robotd.persist.format import read_file
 from robotd.persist.summary import file_summary
@@ -118,6 +119,10 @@ def cmd_import(args: argparse.Namespace) -> int:
         # Whose D is: --robot-id, else the config's [robot] id, else the robot of D's tables
         # (not this host's name: an operator imports on a laptop as often as on the robot).
         robot_id = getattr(args, "robot_id", None) or config.robot.id or None
+        if robot_id is not None and not (len(robot_id) <= 64 and robot_id.isprintable()):
+            # the rule of [robot] id: a daemon would refuse this id as its own
+            raise UsageError(f"--robot-id {robot_id!r}: must be at most 64 printable "
+                             "characters")
         result = import_tables(args.file, args.state_dir, cast(ImportMode, args.mode),
                                robot_id)
     finally:

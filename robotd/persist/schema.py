@@ -116,6 +116,8 @@ def iter_q(state: Mapping[str, Any], where: str) -> Iterator[QEntry]:
             problem = f"state {describe(raw_state)} appears twice"
         elif not _numbers(q_values):
             problem = "q values must be a list of numbers"
+        elif not all(map(math.isfinite, q_values)):  # a learner refuses a NaN or an inf
+            problem = f"q values must be finite, got {describe(q_values)}"
         elif not _counts(visits):
             problem = "visits must be a list of non-negative integers"
         elif len(visits) != len(q_values) or (n_actions is not None
@@ -142,7 +144,6 @@ def iter_ltm(state: Mapping[str, Any], where: str) -> Iterator[LtmEdge]:
     number: dict[Hashable, int] = {}
     frozen_of: dict[int, Hashable] = {}  # id(a row's state list) -> its tuple
     seen: set[Hashable] = set()
-    isfinite = math.isfinite
     for i, edge in enumerate(edges):
         if not (type(edge) is list and len(edge) == 5):
             raise CorruptTableError(f"{where}.ltm[{i}]: expected [s, a, s', reliability, "
@@ -152,8 +153,8 @@ def iter_ltm(state: Mapping[str, Any], where: str) -> Iterator[LtmEdge]:
         if type(action) is not int or action < 0 or (max_action is not None
                                                      and action >= max_action):
             problem = f"action {describe(action)} out of range"
-        elif type(reliability) not in _NUMBER_TYPES or not isfinite(reliability):
-            problem = f"reliability {describe(reliability)} is not a finite number"
+        elif type(reliability) not in _NUMBER_TYPES or not 0 <= reliability <= 1:
+            problem = f"reliability {describe(reliability)} is not a number in [0, 1]"
         elif type(count) is not int or count < 0:
             problem = f"count {describe(count)} is not a non-negative integer"
         if problem is not None:
@@ -206,6 +207,12 @@ def check_plan(plan: Any, where: str) -> None:
             here = f"{at}[{i}]"
             if not isinstance(node, Mapping):
                 raise CorruptTableError(f"{here}: a DBM node must be a map")
+            for name in ("pf", "action_pattern"):  # what the plan fires, and on what
+                if not isinstance(node.get(name), str):
+                    raise CorruptTableError(f"{here}.{name}: must be a name, not "
+                                            f"{describe(node.get(name))}")
+            if not isinstance(node.get("designed", False), bool):
+                raise CorruptTableError(f"{here}.designed: must be true or false")
             key = node_key(node, here)
             if key in seen:
                 raise CorruptTableError(f"{here}: node {describe(list(key))} appears twice")

@@ -378,3 +378,9 @@ def test_import_keeps_the_robot_the_state_dir_belongs_to(
                       "--robot-id", "r9")
     assert code == 0
     assert loaded(TableStore(robot).load()).tables.robot_id == "r9"
+    before = (robot / "tables.rbt").read_bytes()
+    for bad in ("y" * 65, "r\x01"):  # ids a daemon would refuse as its own
+        code, _, err = _run(capsys, "tables", "import", str(other), "--state-dir", str(robot),
+                            "--mode", "replace", "--config", str(empty), "--robot-id", bad)
+        assert code == 2 and "at most 64 printable characters" in err
+    assert (robot / "tables.rbt").read_bytes() == before

@@ -239,8 +239,23 @@ GOOD_META = {"robot": "r", "signature": SIGNATURE, "learners": {}, "history": []
      "appears twice"),
     (GOOD_META, {"tables": {"a": {"ltm": [[1, -1, 2, 0.5, 1]]}}, "plan": {}},
      "out of range"),
-    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": 1, "action_pattern": 2, "count": -1}]}},
+    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": "f", "action_pattern": "p",
+                                                "count": -1}]}},
      "count"),
+    # what the learners and the plan would refuse: a file with it could not be loaded
+    (GOOD_META, {"tables": {"a": {"q": [[1, [float("nan")], [1]]]}}, "plan": {}},
+     r"tables.a.q\[0\]: q values must be finite"),
+    (GOOD_META, {"tables": {"a": {"q": [[1, [float("-inf")], [1]]]}}, "plan": {}},
+     "q values must be finite"),
+    (GOOD_META, {"tables": {"a": {"ltm": [[1, 0, 2, 5.0, 1]]}}, "plan": {}},
+     r"reliability 5.0 is not a number in \[0, 1\]"),
+    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": "f"}]}},
+     r"plan.s\[0\].action_pattern: must be a name"),
+    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": 1, "action_pattern": "p"}]}},
+     r"plan.s\[0\].pf: must be a name"),
+    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": "f", "action_pattern": "p",
+                                                "designed": 1}]}},
+     "designed: must be true or false"),
     (GOOD_META, {"tables": {}, "plan": {}, "x": msgpack.ExtType(5, b"ab")},
      "body is not valid msgpack .*extension type 5"),
 ])
@@ -277,7 +292,7 @@ def test_deep_nesting_is_refused_without_recursion_errors(where: str) -> None:
     elif where == "state":
         body["tables"] = {"a": {"q": [[deep, [0.5], [1]]]}}
     else:
-        body["plan"] = {"s": [{"pf": 1, "action_pattern": 2, "extra": deep}]}
+        body["plan"] = {"s": [{"pf": "f", "action_pattern": "p", "extra": deep}]}
     with pytest.raises(CorruptTableError, match="nested deeper than"):
         decode(_frame(meta, body), "t.rbt")
 
