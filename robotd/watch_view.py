@@ -155,7 +155,11 @@ def _printable(text: str) -> str:
 
 def plain_line(topic: str, recv_t: float, message: dict[str, Any]) -> str:
     """``HH:MM:SS.mmm ROBOT TOPIC digest``: one line per message."""
-    stamp = time.strftime("%H:%M:%S", time.localtime(recv_t)) + f".{int(recv_t % 1 * 1000):03d}"
+    try:
+        stamp = (time.strftime("%H:%M:%S", time.localtime(recv_t))
+                 + f".{int(recv_t % 1 * 1000):03d}")
+    except (OverflowError, OSError, ValueError):  # a recording's time no clock can show
+        stamp = f"t={recv_t!r}"
     return _printable(f"{stamp} {message.get('robot', '?')} {topic} {summary(topic, message)}")
 
 

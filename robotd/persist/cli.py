@@ -42,7 +42,10 @@ def _print_json(value: Any) -> None:
 
 
 def _utc(seconds: float) -> str:
-    return time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime(seconds))
+    try:
+        return time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime(seconds))
+    except (OverflowError, OSError, ValueError):  # a file's time no calendar can show
+        return f"{seconds!r} s since the epoch (out of range)"
 
 
 def _compact(value: Any, limit: int = 100) -> str:

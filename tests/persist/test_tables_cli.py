@@ -46,6 +46,17 @@ def test_inspect_text(robot_a: Path, capsys: pytest.CaptureFixture[str]) -> None
     assert "plan        2 SBMs, 4 DBM nodes, depth 2" in out
 
 
+def test_inspect_shows_a_time_no_calendar_can_show_as_a_number(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    data = (robot_a / "tables.rbt").read_bytes()
+    for created_s in (1e300, -1e18):  # (a NaN is refused as damage)
+        odd = tmp_path / "odd.rbt"
+        odd.write_bytes(rewrite_header(data, created_s=created_s))
+        code, out, err = _run(capsys, "tables", "inspect", str(odd))
+        assert (code, err) == (0, "")
+        assert f"created     {created_s!r} s since the epoch (out of range)" in out
+
+
 def test_inspect_json(robot_a: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = _run(capsys, "tables", "inspect", str(robot_a / "tables.rbt"), "--json")
     summary = json.loads(out)

@@ -343,3 +343,11 @@ def test_the_fleet_table_forgets_a_restarted_daemons_old_run_and_cleans_control_
     view.update("asm", {"robot": "r1", "seq": 0, **example_fields("asm")}, now_s=3.0)
     row = view.rows(now_s=3.0)[0]
     assert row[3] == "push_box" and row[8] == "0"  # nothing counted lost across the restart
+
+
+def test_a_plain_line_shows_a_time_no_clock_can_show_as_a_number() -> None:
+    from robotd.watch_view import plain_line
+
+    for recv_t in (1e300, float("nan"), -1e30):
+        line = plain_line("health", recv_t, {"robot": "r1"})
+        assert line.startswith(f"t={recv_t!r} r1 health")
