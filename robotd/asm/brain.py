@@ -14,7 +14,9 @@ Learning happens in two places, both by SPQL by default: the learned action patt
 from __future__ import annotations
 
 import dataclasses
+import logging
 from collections import Counter
+from collections.abc import Mapping
 from typing import Any
 
 from robotd.asm.drives import Drives
@@ -374,9 +376,13 @@ class AsmBrain:
         try:
             tables = state.get("tables", {})
             self.layer.suspend_journal()  # a learner loads only between episodes
-            for name, pattern in self.learned_patterns().items():
+            learners = [(name, p.learner) for name, p in self.learned_patterns().items()]
+            for name, learner in [*learners, ("plan", self.plan_learner.learner)]:
                 if name in tables:
-                    pattern.learner.load_state_dict(tables[name])
+                    _warn_of_another_kind(name, tables[name], learner.kind)
+            for name, learner in learners:
+                if name in tables:
+                    learner.load_state_dict(tables[name])
             self.layer.resume_journal()
             if "plan" in tables:
                 self.plan_learner.learner.load_state_dict(tables["plan"])
@@ -434,3 +440,17 @@ class AsmBrain:
             "plan_failures": dict(self.plan_learner.failures),
         }
         return {"asm": asm, "learn": learn}
+
+
+def _warn_of_another_kind(name: str, table: Any, kind: str) -> None:
+    """Tables of another learner load as Q values alone: say what is left behind.
+
+    The parts only their own kind keeps (SPQL's LTM and goals, Dyna-Q's model) are dropped,
+    and are gone from the state directory once two saves have replaced the file.
+    """
+    stored = table.get("kind") if isinstance(table, Mapping) else None
+    if isinstance(stored, str) and stored != kind:
+        logging.getLogger("robotd.asm").warning(
+            "tables.%s were learned by %s and load into %s ([learn] learner): only their Q "
+            "values are used, and what else %s kept is not saved again", name, stored, kind,
+            stored)

@@ -94,3 +94,25 @@ def test_a_task_satisfied_first_still_rewards_the_firing_that_did_it() -> None:
         now_s += 0.1
     assert brain.task.name == "battery-charging"
     assert ("box-pushing", "box_in_goal") in brain.plan_learner.learner.goals
+
+
+def test_tables_of_another_learner_load_with_a_warning_of_what_is_left_behind(
+        caplog: pytest.LogCaptureFixture) -> None:
+    from robotd.asm.brain import AsmBrain
+    from robotd.config import Config, with_overrides
+
+    spql = AsmBrain(with_overrides(Config(), learn={"learner": "spql"}), mode="learn", seed=0)
+    learner = spql.learned_patterns()["turn"].learner
+    learner.update((1,), 0, 0.0, (2,), False)
+    learner.update((2,), 1, 1.0, (5,), True)
+    tables = spql.state_dict()
+    q = AsmBrain(with_overrides(Config(), learn={"learner": "q"}), mode="learn", seed=0)
+    with caplog.at_level("WARNING", logger="robotd.asm"):
+        q.load_state_dict(tables)
+    warned = [r.getMessage() for r in caplog.records if r.name == "robotd.asm"]
+    assert any("tables.turn were learned by spql and load into q" in m for m in warned)
+    assert q.learned_patterns()["turn"].learner.q_values((2,)) == learner.q_values((2,))
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="robotd.asm"):
+        spql.load_state_dict(tables)  # its own kind: nothing to say
+    assert not [r for r in caplog.records if r.name == "robotd.asm"]
