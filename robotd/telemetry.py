@@ -119,7 +119,8 @@ def decode_payload(data: bytes) -> dict[str, Any]:
     try:
         value = msgpack.unpackb(data, raw=False, strict_map_key=False)
     except Exception as exc:  # msgpack raises several types (ValueError, ExtraData, ...)
-        raise TelemetryError(f"not a msgpack message: {exc}") from None
+        # (some, as FormatError for a reserved byte, carry no text: name them then)
+        raise TelemetryError(f"not a msgpack message: {exc or type(exc).__name__}") from None
     if not isinstance(value, dict):
         raise TelemetryError(f"payload is a {type(value).__name__}, not a map")
     return value

@@ -128,3 +128,9 @@ def test_cli_exits_2_with_one_line_on_a_bad_config(tmp_path: Path, robotd_cmd: l
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert lines == [f"robotd: error: {path}: [tick] rate_hz = -3.0: must be in (0, 100]"]
+
+
+def test_a_config_saved_with_a_byte_order_mark_loads(tmp_path: Path) -> None:
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf[robot]\nid = \"r7\"\n")
+    assert load_config(path).robot.robot_id == "r7"

@@ -334,3 +334,15 @@ def test_the_telemetry_modules_import_neither_numpy_nor_cv2():
             "bad = [m for m in ('numpy', 'cv2') if m in sys.modules]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=30)
+
+
+@pytest.mark.parametrize(("payload", "reason"), [
+    (b"\xc1", "FormatError"),  # msgpack's reserved byte: its exception has no text
+    (b"\x92\x01", "incomplete input"),
+    (b"\x01", "payload is a int, not a map"),
+])
+def test_an_undecodable_payload_says_why(payload: bytes, reason: str) -> None:
+    from robotd.telemetry import TelemetryError, decode_payload
+
+    with pytest.raises(TelemetryError, match=reason):
+        decode_payload(payload)
