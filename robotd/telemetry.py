@@ -120,7 +120,7 @@ def decode_payload(data: bytes) -> dict[str, Any]:
         value = msgpack.unpackb(data, raw=False, strict_map_key=False)
     except Exception as exc:  # msgpack raises several types (ValueError, ExtraData, ...)
         # (some, as FormatError for a reserved byte, carry no text: name them then)
-        raise TelemetryError(f"not a msgpack message: {exc or type(exc).__name__}") from None
+        raise TelemetryError(f"not a msgpack message: {str(exc) or type(exc).__name__}") from None
     if not isinstance(value, dict):
         raise TelemetryError(f"payload is a {type(value).__name__}, not a map")
     return value
