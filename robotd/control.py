@@ -56,6 +56,7 @@ _LOGGED_COMMANDS = frozenset(("pause", "resume", "mode", "save", "export"))  # t
 #: each of them is logged at info at most once per this many seconds (a client in a loop
 #: would write a line per request); the repeats in between are counted into the next line
 _LOG_INTERVAL_S = 10.0
+_MAX_LOGGED_KEYS = 64
 
 
 @record(frozen=True)
@@ -109,7 +110,7 @@ class ControlServer:
         self._params: dict[str, dict[str, Param]] = {k: dict(v)
                                                      for k, v in BUILTIN_COMMANDS.items()}
         self._handlers: dict[str, Handler] = {"help": self._help}
-        self._logged: dict[str, tuple[float, int]] = {}  # cmd -> (last info line, repeats)
+        self._logged: dict[str, tuple[float, int]] = {}  # request -> (last info, repeats)
         if telemetry is not None:
             self._handlers["snapshot"] = self._snapshot
         self._sock: zmq.Socket[bytes] | None = None
@@ -359,13 +360,18 @@ class ControlServer:
     def _log_request(self, cmd: str, fields: dict[str, Any], user: str | None) -> None:
         level, repeats = logging.DEBUG, 0
         if cmd in _LOGGED_COMMANDS:
+            # Limited per request, not per command: "mode run" then "mode learn" are two
+            # changes and both are logged; the same request in a loop is one line per interval.
+            key = f"{cmd} {sorted(fields.items())!r:.200}"
+            if key not in self._logged and len(self._logged) >= _MAX_LOGGED_KEYS:
+                self._logged.clear()  # a client sending ever new fields: forget, stay bounded
             now_s = time.monotonic()
-            last_s, repeats = self._logged.get(cmd, (-math.inf, 0))
+            last_s, repeats = self._logged.get(key, (-math.inf, 0))
             if now_s - last_s >= _LOG_INTERVAL_S:
                 level = logging.INFO
-                self._logged[cmd] = (now_s, 0)
+                self._logged[key] = (now_s, 0)
             else:
-                self._logged[cmd] = (last_s, repeats + 1)
+                self._logged[key] = (last_s, repeats + 1)
                 repeats = 0
         if log.isEnabledFor(level):
             log.log(level, "control: %s%s%s%s", cmd, f" {fields}" if fields else "",

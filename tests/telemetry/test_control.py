@@ -463,3 +463,15 @@ def test_a_client_in_a_loop_writes_one_info_line_per_command_per_interval(served
     lines = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO
              and r.getMessage().startswith("control: ")]
     assert lines == ["control: pause", "control: resume"]
+
+
+def test_each_change_of_mode_is_logged_though_the_same_request_in_a_loop_is_not(served, caplog):
+    server, _, _ = served
+    with caplog.at_level(logging.INFO, logger="robotd.control"), \
+            ControlClient(server.endpoint, timeout_s=5) as client:
+        for _ in range(10):
+            client.call("mode", mode="run")
+        client.call("mode", mode="learn")  # a change within the interval: the log must say so
+    lines = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO
+             and r.getMessage().startswith("control: ")]
+    assert lines == ["control: mode {'mode': 'run'}", "control: mode {'mode': 'learn'}"]
