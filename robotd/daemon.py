@@ -312,6 +312,12 @@ class Daemon:
             return {"ok": False, "error": "the daemon is still starting"}
         if not self.store.main_path.exists() and not self.store.prev_path.exists():
             # Nothing saved yet: start a save and say so; the tick never waits on the disk.
+            # A failing disk is left alone until its retry, as by `save` and the autosaver.
+            retry_in_s = self.autosaver.retry_in_s(self.clock.monotonic())
+            if retry_in_s > 0:
+                return {"ok": False, "error": f"no tables saved yet, and the last save failed; "
+                                              f"the next try is in {retry_in_s:.0f} s (event "
+                                              "tables_save_failed)"}
             if not any(reason == "export" for reason, _ in self._saves):
                 self._start_save("export")
             return {"ok": False, "error": "no tables saved yet: a save has started, ask again "

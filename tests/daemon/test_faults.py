@@ -288,3 +288,30 @@ def test_a_pause_stops_the_wheels_for_good_even_mid_tick(tmp_path: Path) -> None
         assert sent[-1] == (0.0, 0.0)  # the stop was the last word, not the tick's command
     finally:
         daemon.close()
+
+
+def test_an_export_before_any_save_leaves_a_failing_disk_alone(tmp_path: Path,
+                                                                monkeypatch) -> None:
+    from robotd.errors import TableError
+
+    daemon = _daemon(tmp_path, max_ticks=20)
+    daemon.setup()
+    try:
+        assert daemon.store is not None and daemon.autosaver is not None
+
+        def disk_full(*args: object, **kwargs: object) -> None:
+            raise TableError("tables.rbt: cannot save the tables: No space left on device")
+
+        monkeypatch.setattr(daemon.store, "save", disk_full)
+        daemon.run()
+        first = daemon._control_export()  # nothing on disk: a save starts
+        assert first["ok"] is False and "a save has started" in first["error"]
+        assert daemon.autosaver.flush(5) and daemon.autosaver.failures >= 1
+        failures = daemon.autosaver.failures
+        daemon._report_saves()
+        again = daemon._control_export()  # within the retry delay: says so, starts nothing
+        assert again["ok"] is False and "the next try is in" in again["error"]
+        assert daemon.autosaver.flush(5) and daemon.autosaver.failures == failures
+    finally:
+        monkeypatch.undo()
+        daemon.close()
