@@ -692,6 +692,13 @@ class Config:
                     f"[asm] pattern_actions.{name}: no primitive action "
                     f"{', '.join(missing)} in [actions.primitives] (have: "
                     f"{', '.join(self.actions.primitives)})")
+        # The head's default tilt is one the pan/tilt unit can take: the gaze and the search
+        # command it, and the camera model projects from it.
+        pt = self.pantilt
+        if not pt.tilt_min_deg <= self.camera.tilt_deg <= pt.tilt_max_deg:
+            raise ConfigError(
+                f"[camera] tilt_deg = {self.camera.tilt_deg!r}: must be within [pantilt] "
+                f"tilt_min_deg .. tilt_max_deg ({pt.tilt_min_deg:g} .. {pt.tilt_max_deg:g})")
 
 
 # --- loading ------------------------------------------------------------------------------

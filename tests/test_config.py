@@ -134,3 +134,12 @@ def test_a_config_saved_with_a_byte_order_mark_loads(tmp_path: Path) -> None:
     path = tmp_path / "bom.toml"
     path.write_bytes(b"\xef\xbb\xbf[robot]\nid = \"r7\"\n")
     assert load_config(path).robot.robot_id == "r7"
+
+
+def test_the_cameras_tilt_must_be_one_the_head_can_take(tmp_path: Path) -> None:
+    path = tmp_path / "tilt.toml"
+    path.write_text("[camera]\ntilt_deg = 90\n")
+    with pytest.raises(ConfigError, match=r"\[camera\] tilt_deg = 90.*-45 .. 20"):
+        load_config(path)
+    path.write_text("[camera]\ntilt_deg = -60\n[pantilt]\ntilt_min_deg = -70\n")
+    assert load_config(path).camera.tilt_deg == -60
