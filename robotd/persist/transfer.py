@@ -197,7 +197,10 @@ def import_tables(path: str | os.PathLike[str], state_dir: str | os.PathLike[str
             _refuse_second_merge(current, incoming, path)
         report = None
         if mode == "merge" and current is not None:
-            merged, report = merge_tables(current.tables, incoming.tables)
+            try:
+                merged, report = merge_tables(current.tables, incoming.tables)
+            except TableError as exc:  # which file could not be merged, not only where
+                raise type(exc)(f"{os.fspath(path)}: {exc}") from None
             result = TableSet(tables=merged.tables, plan=merged.plan,
                               signature=merged.signature, robot_id=robot_id, history=history)
         else:

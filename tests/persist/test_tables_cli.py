@@ -395,3 +395,15 @@ def test_import_keeps_the_robot_the_state_dir_belongs_to(
                             "--mode", "replace", "--config", str(empty), "--robot-id", bad)
         assert code == 2 and "at most 64 printable characters" in err
     assert (robot / "tables.rbt").read_bytes() == before
+
+
+def test_a_merge_that_cannot_be_made_names_the_file(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    q_tables = make_tables(7, robot_id="robot-q", kind="q")
+    other = tmp_path / "q.rbt"
+    write_tables_file(other, q_tables)
+    before = (robot_a / "tables.rbt").read_bytes()
+    code, _, err = _run(capsys, "tables", "import", str(other), "--state-dir", str(robot_a),
+                        "--mode", "merge", "--config", _config(tmp_path))
+    assert code == 2 and f"{other}: " in err and "cannot merge: kind is" in err
+    assert (robot_a / "tables.rbt").read_bytes() == before
