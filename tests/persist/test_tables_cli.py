@@ -399,7 +399,12 @@ def test_import_keeps_the_robot_the_state_dir_belongs_to(
 
 def test_a_merge_that_cannot_be_made_names_the_file(
         robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    q_tables = make_tables(7, robot_id="robot-q", kind="q")
+    from dataclasses import replace
+
+    from .tables_helpers import make_learner
+
+    theirs = make_tables(7, robot_id="robot-q")
+    q_tables = replace(theirs, tables={**theirs.tables, "approach": make_learner(7, kind="q")})
     other = tmp_path / "q.rbt"
     write_tables_file(other, q_tables)
     before = (robot_a / "tables.rbt").read_bytes()
