@@ -337,7 +337,8 @@ def test_the_telemetry_modules_import_neither_numpy_nor_cv2():
 
 
 @pytest.mark.parametrize(("payload", "reason"), [
-    (b"\xc1", "FormatError"),  # msgpack's reserved byte: its exception has no text
+    # msgpack's reserved byte: msgpack 1.2's exception has no text (1.0, Debian's: a header)
+    (b"\xc1", "not a msgpack message: (FormatError|Unknown header)"),
     (b"\x92\x01", "incomplete input"),
     (b"\x01", "payload is a int, not a map"),
 ])
