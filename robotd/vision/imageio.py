@@ -100,6 +100,10 @@ def write_image(path: str | os.PathLike[str], image: npt.NDArray[np.uint8], *,
     except OSError as exc:
         raise VisionInputError(f"{where}: cannot write: {exc.strerror or exc}") from None
     try:
+        # mkstemp makes the file 0600; an image is no secret: the mode open() would give it
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)
         with os.fdopen(fd, "wb") as out:
             out.write(encoded.tobytes())
             out.flush()

@@ -68,6 +68,9 @@ def test_inspect_draws_on_a_copy(scene_png: Path, tmp_path: Path,
     assert drawn.shape == original.shape
     changed = np.any(drawn != original, axis=2)
     assert changed.mean() > 0.05  # masks tinted, boxes and labels drawn
+    umask = os.umask(0)
+    os.umask(umask)
+    assert out_png.stat().st_mode & 0o777 == 0o666 & ~umask  # as open() would make it
 
 
 def test_inspect_never_overwrites_its_input(scene_png: Path, tmp_path: Path,
