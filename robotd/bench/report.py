@@ -176,8 +176,12 @@ def format_machine(document: dict[str, Any]) -> str:
     """Where and when it ran."""
     m, libs = document["machine"], document.get("libraries", {})
     lib_text = ", ".join(f"{k} {v}" for k, v in libs.items())
+    # "full" is the sections' length, not that every section ran: --only names the ones that did
+    only = any(str(a).startswith("--only") for a in document.get("argv", []))
+    scope = f" of {', '.join(document.get('sections', {}))}" if only else ""
     return "\n".join([
-        f"robotd {document['robotd']} bench, {'quick' if document['quick'] else 'full'} run, "
+        f"robotd {document['robotd']} bench, {'quick' if document['quick'] else 'full'} run"
+        f"{scope}, "
         f"started {document['started_at']}, {document['wall_s']:.0f} s",
         f"machine: {m['cpu']}, {m['cores']} cores ({m['usable_cores']} usable), "
         f"{m['memory_mb']} MB, {m['arch']} Linux {m['kernel']}, Python {m['python']}",

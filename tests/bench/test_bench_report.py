@@ -224,3 +224,10 @@ def test_progress_moves_within_sections_and_is_silent_off_a_terminal() -> None:
     assert bar.fraction() == pytest.approx(1.0)
     bar.close()
     assert "b (2/2)" in tty.getvalue()
+
+
+def test_the_header_names_the_sections_of_a_run_with_only() -> None:
+    doc = _document({"asm": {"ok": True}})
+    assert report.format_machine(doc).startswith("robotd 0.0 bench, quick run, started")
+    doc["argv"] = ["--quick", "--only=asm"]
+    assert report.format_machine(doc).startswith("robotd 0.0 bench, quick run of asm, started")
