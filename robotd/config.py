@@ -56,6 +56,11 @@ def _positive(obj: object, *names: str) -> None:
 # --- sections -----------------------------------------------------------------------------
 
 
+def is_robot_id(text: str) -> bool:
+    """Whether ``text`` can name a robot: at most 64 printable characters."""
+    return len(text) <= 64 and text.isprintable()
+
+
 @record(frozen=True)
 class RobotConfig:
     """Who this robot is and its body's dimensions."""
@@ -65,7 +70,7 @@ class RobotConfig:
     max_speed_mm_s: float = 300.0
 
     def __post_init__(self) -> None:
-        _check(len(self.id) <= 64 and self.id.isprintable(), "id", self.id,
+        _check(is_robot_id(self.id), "id", self.id,
                "must be at most 64 printable characters")
         _positive(self, "wheel_base_mm", "max_speed_mm_s")
         # The serial protocol carries speeds as signed 16-bit mm/s (docs/protocol.md).

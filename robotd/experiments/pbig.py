@@ -211,7 +211,6 @@ def cmd_pbig(args: argparse.Namespace) -> int:
         raise UsageError(f"--trials must be in [1, 1000], got {args.trials}")
     if args.starts < 1:
         raise UsageError(f"--starts must be at least 1, got {args.starts}")
-    check_seeds(args.seed if args.seed is not None else 0, args.seeds)
     if args.tables is not None and not Path(args.tables).is_file():
         raise UsageError(f"{args.tables}: no such tables file")
     if args.starts > 2:

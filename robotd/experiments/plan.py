@@ -294,7 +294,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
     """``robotd experiment plan``."""
     if not 1 <= args.trials <= 100:
         raise UsageError(f"--trials must be in [1, 100], got {args.trials}")
-    check_seeds(args.seed if args.seed is not None else 0, args.seeds)
     config = load_config(args.config)
     seed = args.seed if args.seed is not None else config.run.seed  # [run] seed by default
     check_seeds(seed, args.seeds)

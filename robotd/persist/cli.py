@@ -16,7 +16,7 @@ import time
 from collections.abc import Mapping
 from typing import Any, cast
 
-from robotd.config import load_config
+from robotd.config import is_robot_id, load_config
 from robotd.errors import UsageError
 from robotd.persist.diff import diff_tables
 from robotd.persist.format import read_file
@@ -122,7 +122,7 @@ def cmd_import(args: argparse.Namespace) -> int:
         # Whose D is: --robot-id, else the config's [robot] id, else the robot of D's tables
         # (not this host's name: an operator imports on a laptop as often as on the robot).
         robot_id = getattr(args, "robot_id", None) or config.robot.id or None
-        if robot_id is not None and not (len(robot_id) <= 64 and robot_id.isprintable()):
+        if robot_id is not None and not is_robot_id(robot_id):
             # the rule of [robot] id: a daemon would refuse this id as its own
             raise UsageError(f"--robot-id {robot_id!r}: must be at most 64 printable "
                              "characters")
