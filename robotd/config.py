@@ -498,6 +498,11 @@ class AsmConfig:
     # primitive; "entry", only on entering it (a firing that starts against the box, as one
     # handed over by a push that lost the line, fails only once it has left it and comes back).
     failure_trigger: Literal["state", "entry"] = "entry"
+    # Learn each step of a learned pattern twice: as it happened and as its mirror image
+    # (bearings and phi to the other side, each primitive to the one with its wheel speeds
+    # swapped).  The task is left-right symmetric, so the mirrored step is one the robot could
+    # have made; each trial teaches both sides (docs/asm.md, "Mirrored experience").
+    mirror_learning: bool = False
     gaze_dwell_s: float = 0.6  # how long the head looks at one object before the other
     search_pan_speed_deg_s: float = 120.0
     charged_fraction: float = 0.95  # the charging task is satisfied at this charge
@@ -697,6 +702,8 @@ class Config:
                     f"[asm] pattern_actions.{name}: no primitive action "
                     f"{', '.join(missing)} in [actions.primitives] (have: "
                     f"{', '.join(self.actions.primitives)})")
+        if self.asm.mirror_learning:
+            self._check_mirrored_repertoires()
         # The head's default tilt is one the pan/tilt unit can take: the gaze and the search
         # command it, and the camera model projects from it.
         pt = self.pantilt
@@ -704,6 +711,38 @@ class Config:
             raise ConfigError(
                 f"[camera] tilt_deg = {self.camera.tilt_deg!r}: must be within [pantilt] "
                 f"tilt_min_deg .. tilt_max_deg ({pt.tilt_min_deg:g} .. {pt.tilt_max_deg:g})")
+
+    def _check_mirrored_repertoires(self) -> None:
+        """Mirrored learning needs every learned repertoire to hold each primitive's mirror."""
+        primitives = self.actions.primitives
+        for name in LEARNED_PATTERNS:
+            # a pattern not named has every primitive (asm.brain)
+            actions = self.asm.pattern_actions.get(name, tuple(primitives))
+            for action in actions:
+                twin = mirror_primitive(primitives, action)
+                if twin is None or twin not in actions:
+                    p = primitives[action]
+                    raise ConfigError(
+                        f"[asm] mirror_learning: pattern_actions.{name} has {action} "
+                        f"(left {p.left_mm_s:g}, right {p.right_mm_s:g} mm/s) but "
+                        + ("no primitive of [actions.primitives] has its wheel speeds "
+                           "swapped" if twin is None else f"not its mirror image {twin}")
+                        + "; add it, or set mirror_learning = false")
+
+
+def mirror_primitive(primitives: Mapping[str, PrimitiveActionConfig], name: str) -> str | None:
+    """The primitive whose wheel speeds are ``name``'s swapped (the same duration), or None.
+
+    A primitive with equal wheel speeds (``moveF``) is its own mirror image.
+    """
+    p = primitives[name]
+    if p.left_mm_s == p.right_mm_s:
+        return name
+    for other, q in primitives.items():
+        if (q.left_mm_s, q.right_mm_s, q.duration_s) == (p.right_mm_s, p.left_mm_s,
+                                                         p.duration_s):
+            return other
+    return None
 
 
 # --- loading ------------------------------------------------------------------------------

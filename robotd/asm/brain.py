@@ -32,7 +32,7 @@ from robotd.asm.plan_learning import PlanLearner
 from robotd.asm.plans import CHARGED, build_plan
 from robotd.asm.primitives import PrimitiveSet
 from robotd.asm.types import MotorCommand, Observation
-from robotd.config import Config
+from robotd.config import Config, mirror_primitive
 from robotd.errors import TableError
 from robotd.hal.bundle import Outcome
 from robotd.learn import LearnError
@@ -77,7 +77,9 @@ class AsmBrain:
                                        tilt_deg=config.camera.tilt_deg, learners=learners,
                                        repertoires=self.repertoires, geo=self.geometry,
                                        keep_memory_of_failures=(
-                                           config.learn.keep_memory_of_failures))
+                                           config.learn.keep_memory_of_failures),
+                                       mirrored_primitive=(self._mirrored_primitives(config)
+                                                           if asm.mirror_learning else None))
         gaze = GazeController(pan_min_deg=pt.pan_min_deg, pan_max_deg=pt.pan_max_deg,
                               tilt_deg=config.camera.tilt_deg, dwell_s=asm.gaze_dwell_s)
         self.layer = ActionPatternLayer(self.primitives, self.patterns, gaze,
@@ -117,6 +119,18 @@ class AsmBrain:
         self.outcomes: Counter[str] = Counter()
         self._changes_base = 0
         self.episodic = True
+
+    def _mirrored_primitives(self, config: Config) -> dict[int, int]:
+        """Primitive index -> its mirror image's, for those that have one.
+
+        ``Config`` checked that the learned repertoires are closed under it.
+        """
+        result: dict[int, int] = {}
+        for name in self.primitives.names:
+            twin = mirror_primitive(config.actions.primitives, name)
+            if twin is not None:
+                result[self.primitives.index(name)] = self.primitives.index(twin)
+        return result
 
     def _repertoires(self, named: dict[str, tuple[str, ...]]) -> dict[str, tuple[int, ...]]:
         """Each learned pattern's primitive indices (``Config`` checked the names)."""

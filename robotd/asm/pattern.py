@@ -19,11 +19,12 @@ the pattern (a human observer cannot perceive state exactly as the robot does, I
 from __future__ import annotations
 
 import abc
-from collections.abc import Callable, Hashable
+from collections.abc import Callable, Hashable, Mapping
 from typing import Any
 
 from robotd.asm.percept import Percept
 from robotd.learn.base import TabularLearner
+from robotd.records import record
 
 StateFn = Callable[[Percept], Hashable]
 RewardFn = Callable[[Percept], bool]
@@ -85,18 +86,27 @@ class ActionPattern(abc.ABC):
         return 0
 
 
+@record(frozen=True)
+class Mirror:
+    """A pattern's left-right mirror image: of its sensory states and of the primitives."""
+
+    state: Callable[[Hashable], Hashable]  # a sensory state -> its mirror image
+    primitive: Mapping[int, int]  # a primitive index -> its mirror image's
+
+
 class LearnedPattern(ActionPattern):
     """A pattern whose tuples a tabular learner holds.
 
     ``actions`` are the primitive indices of the pattern's repertoire; the learner's action
-    ``i`` is the primitive ``actions[i]``.
+    ``i`` is the primitive ``actions[i]``.  With a ``mirror`` every step is learned twice, as
+    it happened and as its mirror image (a step that is its own mirror image, once).
     """
 
     learned = True
 
     def __init__(self, name: str, state_fn: StateFn, reward_fn: RewardFn,
                  learner: TabularLearner, actions: tuple[int, ...] | None = None, *,
-                 keep_memory_of_failures: bool = True) -> None:
+                 keep_memory_of_failures: bool = True, mirror: Mirror | None = None) -> None:
         super().__init__(name, state_fn, reward_fn)
         self.learner = learner
         self.keep_memory_of_failures = keep_memory_of_failures
@@ -105,6 +115,12 @@ class LearnedPattern(ActionPattern):
             raise ValueError(f"pattern {name!r}: {len(self.actions)} actions for a learner "
                              f"of {learner.n_actions}")
         self._slot = {primitive: i for i, primitive in enumerate(self.actions)}
+        self.mirror = mirror
+        if mirror is not None:
+            missing = [a for a in self.actions if mirror.primitive.get(a) not in self._slot]
+            if missing:
+                raise ValueError(f"pattern {name!r}: the mirror images of primitives "
+                                 f"{missing} are not in its repertoire")
 
     def choose(self, percept: Percept, state: Hashable, explore: bool) -> int:
         """Run mode: the most reliable tuple; learning mode: the exploration strategy."""
@@ -114,6 +130,12 @@ class LearnedPattern(ActionPattern):
               done: bool) -> None:
         """One learning step (SPQL's shortest-path boost happens inside, on reward)."""
         self.learner.update(state, self._slot[action], reward, next_state, done)
+        mirror = self.mirror
+        if mirror is None:
+            return
+        twin = (mirror.state(state), mirror.primitive[action], mirror.state(next_state))
+        if twin != (state, action, next_state):
+            self.learner.update(twin[0], self._slot[twin[1]], reward, twin[2], done)
 
     def begin_episode(self) -> None:
         """Open the learner's episode journal."""

@@ -40,7 +40,7 @@ from typing import Any, cast
 
 from robotd.asm.charge import charge_patterns
 from robotd.asm.filters import PbigGeometry
-from robotd.asm.pattern import ActionPattern, HandPattern, LearnedPattern
+from robotd.asm.pattern import ActionPattern, HandPattern, LearnedPattern, Mirror
 from robotd.asm.percept import Percept, angle_diff_deg
 from robotd.asm.search import SearchPattern
 from robotd.config import LEARNED_PATTERNS, AsmConfig
@@ -89,6 +89,20 @@ class PbigStates:
     def push(self, p: Percept) -> tuple[int, int, int]:
         """``(gamma, phi, goal band)``: the goal's band is the push's progress."""
         return (_index(p.bearing_state("box")), self.phi_index(p), _index(p.band("goal")))
+
+    def mirror_move_to(self, state: Hashable) -> tuple[int, int, int]:
+        """The mirror image of a :meth:`move_to` state (the band stays)."""
+        gamma, phi, band = cast(tuple[int, int, int], state)
+        return (self.move_bearings.mirror(gamma), self.move_phi.mirror(phi), band)
+
+    def mirror_turn(self, state: Hashable) -> tuple[int]:
+        """The mirror image of a :meth:`turn` state."""
+        return (self.bearings.mirror(cast(tuple[int], state)[0]),)
+
+    def mirror_push(self, state: Hashable) -> tuple[int, int, int]:
+        """The mirror image of a :meth:`push` state (the band stays)."""
+        gamma, phi, band = cast(tuple[int, int, int], state)
+        return (self.bearings.mirror(gamma), self.phi.mirror(phi), band)
 
 
 class SteeringRules:
@@ -176,10 +190,14 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
                    learners: dict[str, TabularLearner] | None,
                    repertoires: dict[str, tuple[int, ...]] | None = None,
                    geo: PbigGeometry | None = None,
-                   keep_memory_of_failures: bool = True) -> dict[str, ActionPattern]:
+                   keep_memory_of_failures: bool = True,
+                   mirrored_primitive: dict[int, int] | None = None
+                   ) -> dict[str, ActionPattern]:
     """Every action pattern by name; ``learners`` None means hand-coded PBIG patterns.
 
     ``repertoires`` gives each learned pattern's primitive indices (default: all of them).
+    ``mirrored_primitive`` (primitive index -> its mirror image's) turns on mirrored
+    learning: each learned step is also learned as its mirror image.
     """
     geo = geo or PbigGeometry(config)
     phi = BearingStates(tuple(float(e) for e in config.phi_edges_deg))
@@ -209,15 +227,22 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
         "search": SearchPattern("search", ("box", "goal"), **search_kw),
         **charge_patterns(config, rules, search_kw),
     }
+    mirror_state = {
+        "move-to-the-position": states.mirror_move_to,
+        "turn": states.mirror_turn,
+        "push": states.mirror_push,
+    }
     failure = {"move-to-the-position": _runs_into_box}
     for name in LEARNED_PBIG:
         if learners is None:
             patterns[name] = HandPattern(name, state_fn[name], reward[name], hand_rule[name])
         else:
             actions = None if repertoires is None else repertoires.get(name)
+            mirror = (None if mirrored_primitive is None
+                      else Mirror(mirror_state[name], mirrored_primitive))
             patterns[name] = LearnedPattern(
                 name, state_fn[name], reward[name], learners[name], actions,
-                keep_memory_of_failures=keep_memory_of_failures)
+                keep_memory_of_failures=keep_memory_of_failures, mirror=mirror)
             # Only a learner needs to be told: a hand-coded rule knows what it is doing.
             patterns[name].failure_fn = failure.get(name)
     return patterns

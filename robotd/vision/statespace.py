@@ -66,6 +66,13 @@ class BearingStates:
         centre = len(self.edges_deg)
         return centre + side if angle > 0 else centre - side
 
+    def mirror(self, index: int) -> int:
+        """The state of the mirrored bearing (left for right): the sectors are symmetric.
+
+        A negative index (not known) stays as it is.
+        """
+        return index if index < 0 else self.size - 1 - index
+
     def bounds_deg(self, index: int) -> tuple[float, float]:
         """The (low, high) bearing of a state."""
         centre = len(self.edges_deg)

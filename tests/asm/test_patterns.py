@@ -10,12 +10,12 @@ import pytest
 from robotd.asm.filters import PbigGeometry, pbig_filters
 from robotd.asm.gaze import GazeController
 from robotd.asm.layer import ActionPatternLayer, PatternStatus
-from robotd.asm.pattern import HandPattern, LearnedPattern
+from robotd.asm.pattern import HandPattern, LearnedPattern, Mirror
 from robotd.asm.pbig import PbigStates, SteeringRules, build_patterns
 from robotd.asm.primitives import PrimitiveSet
 from robotd.asm.search import SearchPattern
 from robotd.config import ActionsConfig, AsmConfig
-from robotd.learn import SPQL
+from robotd.learn import SPQL, QLearning
 from robotd.vision.statespace import BearingStates
 
 from asm_helpers import BANDS, BEARINGS, percept
@@ -341,3 +341,73 @@ def test_the_failure_options_are_checked() -> None:
     with pytest.raises(ValueError, match="failure_reward"):
         AsmConfig(failure_reward=float("nan"))
     assert AsmConfig().failure_reward == 0.0 and AsmConfig().failure_trigger == "entry"
+
+
+# --- mirrored learning ------------------------------------------------------------------------
+
+MOVE_STATES = PbigStates(BEARINGS, PHI, BearingStates(AsmConfig().move_to_bearing_edges_deg),
+                         BearingStates(AsmConfig().move_to_phi_edges_deg))
+
+
+@pytest.mark.parametrize("box_deg, goal_deg", [(0.0, 0.0), (3.0, 50.0), (-30.0, 10.0),
+                                               (70.0, -100.0), (170.0, 175.0), (-8.0, None)])
+@pytest.mark.parametrize("box_m, goal_m", [(0.1, 0.9), (0.6, 2.5)])
+def test_the_mirror_of_a_state_is_the_state_of_the_mirrored_scene(
+        box_deg: float, goal_deg: float | None, box_m: float, goal_m: float) -> None:
+    scene = percept(box=(box_deg, box_m), goal=(goal_deg, goal_m))
+    mirrored = percept(box=(-box_deg, box_m),
+                       goal=(None if goal_deg is None else -goal_deg, goal_m))
+    for state, mirror in ((MOVE_STATES.move_to, MOVE_STATES.mirror_move_to),
+                          (MOVE_STATES.turn, MOVE_STATES.mirror_turn),
+                          (MOVE_STATES.push, MOVE_STATES.mirror_push)):
+        assert mirror(state(scene)) == state(mirrored)
+        assert mirror(mirror(state(scene))) == state(scene)
+
+
+def test_unknown_bearings_mirror_to_unknown() -> None:
+    assert MOVE_STATES.mirror_move_to((-1, -1, 2)) == (-1, -1, 2)
+    assert MOVE_STATES.mirror_turn((-1,)) == (-1,)
+    assert BEARINGS.mirror(0) == BEARINGS.size - 1
+    assert BEARINGS.mirror(BEARINGS.centre_index) == BEARINGS.centre_index
+
+
+def _mirrored_pattern(learner: QLearning) -> LearnedPattern:
+    repertoire = tuple(PRIMITIVES.index(n) for n in ("moveF", "turnL", "turnR"))
+    twins = {PRIMITIVES.index("moveF"): PRIMITIVES.index("moveF"),
+             PRIMITIVES.index("turnL"): PRIMITIVES.index("turnR"),
+             PRIMITIVES.index("turnR"): PRIMITIVES.index("turnL")}
+    return LearnedPattern("turn", MOVE_STATES.turn, lambda p: False, learner, repertoire,
+                          mirror=Mirror(MOVE_STATES.mirror_turn, twins))
+
+
+def test_mirrored_learning_teaches_the_mirror_image_of_each_step() -> None:
+    learner = QLearning(n_actions=3, alpha=0.5, seed=0)
+    pattern = _mirrored_pattern(learner)
+    left, centre = (BEARINGS.index(30.0),), (BEARINGS.centre_index,)
+    right = (BEARINGS.index(-30.0),)
+    # box on the left, turnL faces it: the box on the right, turnR faces it
+    pattern.learn(left, PRIMITIVES.index("turnL"), 1.0, centre, True)
+    assert learner.q_values(right)[2] == pytest.approx(learner.q_values(left)[1])
+    assert learner.q_values(right)[2] > learner.q_values(right)[1]
+    assert learner.n_updates == 2
+    # a step that is its own mirror image is learned once, not twice as hard
+    pattern.learn(centre, PRIMITIVES.index("moveF"), 1.0, centre, True)
+    assert learner.n_updates == 3
+
+
+def test_without_a_mirror_only_the_step_itself_is_learned() -> None:
+    learner = QLearning(n_actions=len(PRIMITIVES), alpha=0.5, seed=0)
+    pattern = LearnedPattern("turn", MOVE_STATES.turn, lambda p: False, learner)
+    pattern.learn((BEARINGS.index(30.0),), PRIMITIVES.index("turnL"), 1.0,
+                  (BEARINGS.centre_index,), True)
+    assert learner.n_updates == 1
+    assert max(learner.q_values((BEARINGS.index(-30.0),))) == learner.q_values(("never",))[0]
+
+
+def test_a_mirror_needs_the_mirror_image_of_every_primitive_in_the_repertoire() -> None:
+    repertoire = tuple(PRIMITIVES.index(n) for n in ("moveF", "turnL"))
+    twins = {PRIMITIVES.index("moveF"): PRIMITIVES.index("moveF"),
+             PRIMITIVES.index("turnL"): PRIMITIVES.index("turnR")}
+    with pytest.raises(ValueError, match="mirror images of primitives"):
+        LearnedPattern("turn", MOVE_STATES.turn, lambda p: False, QLearning(n_actions=2),
+                       repertoire, mirror=Mirror(MOVE_STATES.mirror_turn, twins))

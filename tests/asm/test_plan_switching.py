@@ -116,3 +116,18 @@ def test_tables_of_another_learner_load_with_a_warning_of_what_is_left_behind(
     with caplog.at_level("WARNING", logger="robotd.asm"):
         spql.load_state_dict(tables)  # its own kind: nothing to say
     assert not [r for r in caplog.records if r.name == "robotd.asm"]
+
+
+def test_the_brain_mirrors_its_learned_patterns_when_the_config_says_so() -> None:
+    from robotd.asm.brain import AsmBrain
+    from robotd.config import Config, with_overrides
+
+    plain = AsmBrain(Config(), mode="learn", seed=0)
+    assert all(p.mirror is None for p in plain.learned_patterns().values())
+    brain = AsmBrain(with_overrides(Config(), asm={"mirror_learning": True}), mode="learn",
+                     seed=0)
+    push = brain.learned_patterns()["push"]
+    assert push.mirror is not None
+    names = brain.primitives.names
+    twins = {names[a]: names[push.mirror.primitive[a]] for a in push.actions}
+    assert twins == {"moveF": "moveF", "moveFFL": "moveFFR", "moveFFR": "moveFFL"}
