@@ -498,11 +498,11 @@ class AsmConfig:
     # primitive; "entry", only on entering it (a firing that starts against the box, as one
     # handed over by a push that lost the line, fails only once it has left it and comes back).
     failure_trigger: Literal["state", "entry"] = "entry"
-    # Learn each step of a learned pattern twice: as it happened and as its mirror image
-    # (bearings and phi to the other side, each primitive to the one with its wheel speeds
-    # swapped).  The task is left-right symmetric, so the mirrored step is one the robot could
-    # have made; each trial teaches both sides (docs/asm.md, "Mirrored experience").
-    mirror_learning: bool = False
+    # The learned patterns that learn each step twice: as it happened and as its mirror
+    # image (bearings and phi to the other side, each primitive to the one with its wheel
+    # speeds swapped).  The task is left-right symmetric, so the mirrored step is one the
+    # robot could have made (docs/asm.md, "Mirrored experience"; none by default).
+    mirror_patterns: tuple[str, ...] = ()
     gaze_dwell_s: float = 0.6  # how long the head looks at one object before the other
     search_pan_speed_deg_s: float = 120.0
     charged_fraction: float = 0.95  # the charging task is satisfied at this charge
@@ -541,6 +541,11 @@ class AsmConfig:
                        f"{name!r} is not a learned action pattern (learned: "
                        f"{', '.join(LEARNED_PATTERNS)})"
                        + (f"; did you mean {close[0]}?" if close else ""))
+        for name in self.mirror_patterns:
+            _check(name in LEARNED_PATTERNS and self.mirror_patterns.count(name) == 1,
+                   "mirror_patterns", list(self.mirror_patterns),
+                   f"each must be a learned action pattern, once (learned: "
+                   f"{', '.join(LEARNED_PATTERNS)})")
         for name, actions in self.pattern_actions.items():
             _check(len(actions) >= 1 and len(set(actions)) == len(actions),
                    f"pattern_actions.{name}", list(actions),
@@ -702,8 +707,7 @@ class Config:
                     f"[asm] pattern_actions.{name}: no primitive action "
                     f"{', '.join(missing)} in [actions.primitives] (have: "
                     f"{', '.join(self.actions.primitives)})")
-        if self.asm.mirror_learning:
-            self._check_mirrored_repertoires()
+        self._check_mirrored_repertoires()
         # The head's default tilt is one the pan/tilt unit can take: the gaze and the search
         # command it, and the camera model projects from it.
         pt = self.pantilt
@@ -713,9 +717,9 @@ class Config:
                 f"tilt_min_deg .. tilt_max_deg ({pt.tilt_min_deg:g} .. {pt.tilt_max_deg:g})")
 
     def _check_mirrored_repertoires(self) -> None:
-        """Mirrored learning needs every learned repertoire to hold each primitive's mirror."""
+        """A mirrored pattern's repertoire holds the mirror image of each of its primitives."""
         primitives = self.actions.primitives
-        for name in LEARNED_PATTERNS:
+        for name in self.asm.mirror_patterns:
             # a pattern not named has every primitive (asm.brain)
             actions = self.asm.pattern_actions.get(name, tuple(primitives))
             for action in actions:
@@ -723,11 +727,11 @@ class Config:
                 if twin is None or twin not in actions:
                     p = primitives[action]
                     raise ConfigError(
-                        f"[asm] mirror_learning: pattern_actions.{name} has {action} "
+                        f"[asm] mirror_patterns: pattern_actions.{name} has {action} "
                         f"(left {p.left_mm_s:g}, right {p.right_mm_s:g} mm/s) but "
                         + ("no primitive of [actions.primitives] has its wheel speeds "
                            "swapped" if twin is None else f"not its mirror image {twin}")
-                        + "; add it, or set mirror_learning = false")
+                        + f"; add it, or take {name} out of mirror_patterns")
 
 
 def mirror_primitive(primitives: Mapping[str, PrimitiveActionConfig], name: str) -> str | None:

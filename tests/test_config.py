@@ -145,19 +145,23 @@ def test_the_cameras_tilt_must_be_one_the_head_can_take(tmp_path: Path) -> None:
     assert load_config(path).camera.tilt_deg == -60
 
 
-def test_mirrored_learning_needs_repertoires_closed_under_the_mirror_image() -> None:
-    on = {"asm": {"mirror_learning": True}}
-    assert config_from_dict(on).asm.mirror_learning
-    lopsided = {"asm": {"mirror_learning": True,
+def test_mirrored_patterns_need_repertoires_closed_under_the_mirror_image() -> None:
+    on = {"asm": {"mirror_patterns": ["turn", "push"]}}
+    assert config_from_dict(on).asm.mirror_patterns == ("turn", "push")
+    lopsided = {"asm": {"mirror_patterns": ["turn"],
                         "pattern_actions": {"turn": ["turnL", "turnR", "turnLL"]}}}
     with pytest.raises(ConfigError, match=r"pattern_actions.turn has turnLL .* not its mirror "
                                           r"image turnRR"):
         config_from_dict(lopsided)
-    assert not config_from_dict({"asm": lopsided["asm"] | {"mirror_learning": False}}
-                                ).asm.mirror_learning
+    # the same repertoire is fine for a pattern that is not mirrored
+    assert config_from_dict({"asm": lopsided["asm"] | {"mirror_patterns": ["push"]}}
+                            ).asm.mirror_patterns == ("push",)
     # a primitive without any twin in the set
-    veer = {"asm": {"mirror_learning": True,
+    veer = {"asm": {"mirror_patterns": ["push"],
                     "pattern_actions": {"push": ["moveF", "veerL"]}},
             "actions": {"primitives": {"veerL": {"left_mm_s": 100.0, "right_mm_s": 180.0}}}}
     with pytest.raises(ConfigError, match=r"has veerL .* no primitive .* wheel speeds swapped"):
         config_from_dict(veer)
+    for bad in (["search"], ["turn", "turn"], ["tunr"]):
+        with pytest.raises(ConfigError, match=r"mirror_patterns.*a learned action pattern"):
+            config_from_dict({"asm": {"mirror_patterns": bad}})

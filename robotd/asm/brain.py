@@ -78,8 +78,8 @@ class AsmBrain:
                                        repertoires=self.repertoires, geo=self.geometry,
                                        keep_memory_of_failures=(
                                            config.learn.keep_memory_of_failures),
-                                       mirrored_primitive=(self._mirrored_primitives(config)
-                                                           if asm.mirror_learning else None))
+                                       mirrored=asm.mirror_patterns,
+                                       mirrored_primitive=self._mirrored_primitives(config))
         gaze = GazeController(pan_min_deg=pt.pan_min_deg, pan_max_deg=pt.pan_max_deg,
                               tilt_deg=config.camera.tilt_deg, dwell_s=asm.gaze_dwell_s)
         self.layer = ActionPatternLayer(self.primitives, self.patterns, gaze,

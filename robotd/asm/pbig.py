@@ -191,13 +191,14 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
                    repertoires: dict[str, tuple[int, ...]] | None = None,
                    geo: PbigGeometry | None = None,
                    keep_memory_of_failures: bool = True,
+                   mirrored: tuple[str, ...] = (),
                    mirrored_primitive: dict[int, int] | None = None
                    ) -> dict[str, ActionPattern]:
     """Every action pattern by name; ``learners`` None means hand-coded PBIG patterns.
 
     ``repertoires`` gives each learned pattern's primitive indices (default: all of them).
-    ``mirrored_primitive`` (primitive index -> its mirror image's) turns on mirrored
-    learning: each learned step is also learned as its mirror image.
+    The learned patterns named in ``mirrored`` also learn each step as its mirror image,
+    with ``mirrored_primitive`` (primitive index -> its mirror image's).
     """
     geo = geo or PbigGeometry(config)
     phi = BearingStates(tuple(float(e) for e in config.phi_edges_deg))
@@ -238,8 +239,12 @@ def build_patterns(config: AsmConfig, bearings: BearingStates, *, pan_min_deg: f
             patterns[name] = HandPattern(name, state_fn[name], reward[name], hand_rule[name])
         else:
             actions = None if repertoires is None else repertoires.get(name)
-            mirror = (None if mirrored_primitive is None
-                      else Mirror(mirror_state[name], mirrored_primitive))
+            mirror = None
+            if name in mirrored:
+                if mirrored_primitive is None:
+                    raise ValueError(f"pattern {name!r} is mirrored, but no mirror image of "
+                                     f"the primitives was given")
+                mirror = Mirror(mirror_state[name], mirrored_primitive)
             patterns[name] = LearnedPattern(
                 name, state_fn[name], reward[name], learners[name], actions,
                 keep_memory_of_failures=keep_memory_of_failures, mirror=mirror)

@@ -124,8 +124,9 @@ def test_the_brain_mirrors_its_learned_patterns_when_the_config_says_so() -> Non
 
     plain = AsmBrain(Config(), mode="learn", seed=0)
     assert all(p.mirror is None for p in plain.learned_patterns().values())
-    brain = AsmBrain(with_overrides(Config(), asm={"mirror_learning": True}), mode="learn",
-                     seed=0)
+    brain = AsmBrain(with_overrides(Config(), asm={"mirror_patterns": ["turn", "push"]}),
+                     mode="learn", seed=0)
+    assert brain.learned_patterns()["move-to-the-position"].mirror is None
     push = brain.learned_patterns()["push"]
     assert push.mirror is not None
     names = brain.primitives.names
