@@ -10,7 +10,7 @@ The server validates and dispatches; what a command *does* is a callback the dae
 registers (``server.register("save", fn)``).  Every malformed request gets an error reply
 (random bytes, a non-map, wrong types, unknown commands or fields, a request over
 ``max_request_bytes``, multipart garbage); a request larger still than ``MAXMSGSIZE``
-(16 x ``max_request_bytes``) makes ZeroMQ drop the connection before it is buffered.  Nothing
+(4 x ``max_request_bytes``) makes ZeroMQ drop the connection before it is buffered.  Nothing
 a client sends raises out of :meth:`~ControlServer.poll`.
 
 Binding anything but loopback turns on CURVE (:mod:`robotd.curve`): no authorised client
@@ -50,6 +50,8 @@ log = logging.getLogger(__name__)
 Handler = Callable[[dict[str, Any]], Mapping[str, Any] | None]
 
 MAX_REQUESTS_PER_POLL = 4
+RCVHWM_REQUESTS = 4  # requests queued per client before ZeroMQ stops reading it
+MAX_MESSAGE_FACTOR = 4  # a message over this many times max_request_bytes drops its client
 RESERVED_REPLY_KEYS = frozenset(("ok", "error", "cmd", "id"))
 _MAX_ID_CHARS = 64
 _LOGGED_COMMANDS = frozenset(("pause", "resume", "mode", "save", "export"))  # they change things
@@ -186,11 +188,14 @@ class ControlServer:
         # replies were taken only every ~1 ms, and a poll may send MAX_REQUESTS_PER_POLL to
         # one client (at 4, quick REQ clients lost replies).
         sock.setsockopt(zmq.SNDHWM, 4 * MAX_REQUESTS_PER_POLL)
-        sock.setsockopt(zmq.RCVHWM, 100)
-        # Over this ZeroMQ drops the connection before buffering the message: a client
-        # cannot make the daemon hold a gigabyte.  Up to it, an over-long request still
-        # gets a readable error.
-        sock.setsockopt(zmq.MAXMSGSIZE, 16 * self.config.max_request_bytes)
+        # What one client can make the daemon hold: RCVHWM requests of at most MAXMSGSIZE
+        # (1 MiB at the default 64 KiB limit); past the HWM ZeroMQ stops reading that
+        # connection, and the client's own queue fills instead.  (At 100 and 16 x the limit,
+        # four clients flooding 1 MB requests took the daemon from 67 to 457 MB.)
+        sock.setsockopt(zmq.RCVHWM, RCVHWM_REQUESTS)
+        # Over this ZeroMQ drops the connection before buffering the message.  Up to it, an
+        # over-long request still gets a readable error.
+        sock.setsockopt(zmq.MAXMSGSIZE, MAX_MESSAGE_FACTOR * self.config.max_request_bytes)
         if self._server_keys is not None:
             from robotd.curve import ZAP_DOMAIN
 

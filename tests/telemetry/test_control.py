@@ -155,15 +155,15 @@ def test_a_request_over_the_limit_gets_an_error_and_a_huge_one_is_dropped(tmp_pa
     serving = Serving(server)
     try:
         with ControlClient(server.endpoint, timeout_s=5) as client:
-            big = msgpack.packb({"cmd": "status", "pad": "x" * 5000})
+            big = msgpack.packb({"cmd": "status", "pad": "x" * 3500})
             reply = client.request_raw([big])
-            assert reply == {"ok": False, "error": f"request of {len(big)} bytes is over the "
-                                                    "limit of 1024"}
+            assert reply == {"ok": False, "cmd": "status",
+                             "error": f"request of {len(big)} bytes is over the limit of 1024"}
             # A client that matches replies by id gets its refusal back, not a time-out.
             reply = client.request({"cmd": "status", "pad": "x" * 2000})
             assert reply["ok"] is False and "over the limit of 1024" in reply["error"]
             assert reply["cmd"] == "status"
-            huge = b"\x00" * (16 * 1024 + 1)  # over MAXMSGSIZE: ZeroMQ drops the connection
+            huge = b"\x00" * (4 * 1024 + 1)  # over MAXMSGSIZE: ZeroMQ drops the connection
             with pytest.raises(ControlError, match="no reply"):
                 client.request_raw([huge], timeout_s=0.5)
             assert client.call("status")["ok"]  # a new connection is served as ever
@@ -475,3 +475,18 @@ def test_each_change_of_mode_is_logged_though_the_same_request_in_a_loop_is_not(
     lines = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO
              and r.getMessage().startswith("control: ")]
     assert lines == ["control: mode {'mode': 'run'}", "control: mode {'mode': 'learn'}"]
+
+
+def test_what_one_client_can_make_the_daemon_hold_is_bounded(tmp_path):
+    import zmq
+
+    server = _server(tmp_path)  # the default 64 KiB request limit
+    server.open()
+    try:
+        sock = server._sock
+        assert sock is not None
+        queued = sock.getsockopt(zmq.RCVHWM) * sock.getsockopt(zmq.MAXMSGSIZE)
+        assert sock.getsockopt(zmq.MAXMSGSIZE) > server.config.max_request_bytes
+        assert queued <= 1024 * 1024  # requests waiting for one client, at most 1 MiB
+    finally:
+        server.close()
