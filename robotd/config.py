@@ -5,7 +5,7 @@ A file only needs the keys it changes; everything else keeps its default, also i
 checked for its type and its range, and the first problem is reported as one line naming the
 file, the key and the bad value, for example::
 
-    /etc/robotd/robotd.toml: [tick] rate_hz = 0: must be in (0, 100]
+    /etc/robotd/robotd.toml: [tick] rate_hz = 0: must be in [1, 100]
 
 Unknown keys are errors too (with the nearest known key suggested): a typo must never turn
 into a silently ignored setting on a robot.
@@ -153,10 +153,13 @@ class PowerConfig:
 class TickConfig:
     """The control loop's rate."""
 
+    # At least 1 Hz: the loop polls the control socket, answers SIGTERM and pings the
+    # watchdog once per tick, and a 0.5 s primitive needs ticks to end on.  (At 0.05 Hz a
+    # SIGTERM took 18 s, past the unit's TimeoutStopSec, and WatchdogSec=5 killed it.)
     rate_hz: float = 10.0
 
     def __post_init__(self) -> None:
-        _check(0 < self.rate_hz <= 100, "rate_hz", self.rate_hz, "must be in (0, 100]")
+        _check(1 <= self.rate_hz <= 100, "rate_hz", self.rate_hz, "must be in [1, 100]")
 
     @property
     def period_s(self) -> float:

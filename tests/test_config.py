@@ -38,7 +38,8 @@ def test_a_new_object_can_be_added() -> None:
 
 
 @pytest.mark.parametrize(("data", "message"), [
-    ({"tick": {"rate_hz": 0}}, "[tick] rate_hz = 0.0: must be in (0, 100]"),
+    ({"tick": {"rate_hz": 0}}, "[tick] rate_hz = 0.0: must be in [1, 100]"),
+    ({"tick": {"rate_hz": 0.05}}, "[tick] rate_hz = 0.05: must be in [1, 100]"),
     ({"tick": {"rate_hz": "fast"}}, "[tick] rate_hz = 'fast': expected a number"),
     ({"tick": {"rat_hz": 5}}, "[tick]: unknown key 'rat_hz' (did you mean rate_hz?)"),
     ({"camera": {"width_px": 320.5}}, "[camera] width_px = 320.5: expected an integer"),
@@ -127,7 +128,7 @@ def test_cli_exits_2_with_one_line_on_a_bad_config(tmp_path: Path, robotd_cmd: l
                             capture_output=True, text=True, env=subprocess_env, timeout=60)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
-    assert lines == [f"robotd: error: {path}: [tick] rate_hz = -3.0: must be in (0, 100]"]
+    assert lines == [f"robotd: error: {path}: [tick] rate_hz = -3.0: must be in [1, 100]"]
 
 
 def test_a_config_saved_with_a_byte_order_mark_loads(tmp_path: Path) -> None:
