@@ -19,6 +19,7 @@ keys, no start.
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 import os
@@ -59,6 +60,7 @@ _LOGGED_COMMANDS = frozenset(("pause", "resume", "mode", "save", "export"))  # t
 #: would write a line per request); the repeats in between are counted into the next line
 _LOG_INTERVAL_S = 10.0
 _MAX_LOGGED_KEYS = 64
+_MAX_CHANGE_LINES = 30  # per _LOG_INTERVAL_S: requests unlike the one before, logged at once
 
 
 @record(frozen=True)
@@ -113,6 +115,9 @@ class ControlServer:
                                                      for k, v in BUILTIN_COMMANDS.items()}
         self._handlers: dict[str, Handler] = {"help": self._help}
         self._logged: dict[str, tuple[float, int]] = {}  # request -> (last info, repeats)
+        self._last_logged_key = ""  # the last request of a logged command
+        self._change_lines: collections.deque[float] = collections.deque(
+            maxlen=_MAX_CHANGE_LINES)
         if telemetry is not None:
             self._handlers["snapshot"] = self._snapshot
         self._sock: zmq.Socket[bytes] | None = None
@@ -365,13 +370,21 @@ class ControlServer:
     def _log_request(self, cmd: str, fields: dict[str, Any], user: str | None) -> None:
         level, repeats = logging.DEBUG, 0
         if cmd in _LOGGED_COMMANDS:
-            # Limited per request, not per command: "mode run" then "mode learn" are two
-            # changes and both are logged; the same request in a loop is one line per interval.
+            # A request unlike the one before it is a change ("mode run", "mode learn",
+            # "mode run") and is logged at once, so the journal ends in the robot's state
+            # (up to _MAX_CHANGE_LINES an interval: a client flipping the mode in a loop
+            # cannot flood it); the same request in a loop is one line per interval.
             key = f"{cmd} {sorted(fields.items())!r:.200}"
             if key not in self._logged and len(self._logged) >= _MAX_LOGGED_KEYS:
                 self._logged.clear()  # a client sending ever new fields: forget, stay bounded
             now_s = time.monotonic()
             last_s, repeats = self._logged.get(key, (-math.inf, 0))
+            changed, self._last_logged_key = key != self._last_logged_key, key
+            lines = self._change_lines
+            if changed and (len(lines) < _MAX_CHANGE_LINES
+                            or now_s - lines[0] >= _LOG_INTERVAL_S):
+                lines.append(now_s)
+                last_s = -math.inf
             if now_s - last_s >= _LOG_INTERVAL_S:
                 level = logging.INFO
                 self._logged[key] = (now_s, 0)
@@ -381,7 +394,7 @@ class ControlServer:
         if log.isEnabledFor(level):
             log.log(level, "control: %s%s%s%s", cmd, f" {fields}" if fields else "",
                     f" (from {user})" if user else "",
-                    f" (and {repeats} more in the last {_LOG_INTERVAL_S:g} s)" if repeats else "")
+                    f" (and {repeats} more since it was last logged)" if repeats else "")
 
     def _help(self, fields: dict[str, Any]) -> dict[str, Any]:
         return {"commands": sorted(self._handlers)}

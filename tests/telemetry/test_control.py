@@ -453,16 +453,18 @@ def test_an_idle_tcp_connection_is_dropped_after_the_handshake_interval(tmp_path
         server.close()
 
 
-def test_a_client_in_a_loop_writes_one_info_line_per_command_per_interval(served, caplog):
+def test_a_client_flipping_in_a_loop_writes_a_bounded_number_of_info_lines(served, caplog):
+    from robotd.control import _MAX_CHANGE_LINES
+
     server, _, _ = served
     with caplog.at_level(logging.INFO, logger="robotd.control"), \
             ControlClient(server.endpoint, timeout_s=5) as client:
-        for _ in range(30):
+        for _ in range(_MAX_CHANGE_LINES):
             client.call("pause")
             client.call("resume")
     lines = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO
              and r.getMessage().startswith("control: ")]
-    assert lines == ["control: pause", "control: resume"]
+    assert lines == ["control: pause", "control: resume"] * (_MAX_CHANGE_LINES // 2)
 
 
 def test_each_change_of_mode_is_logged_though_the_same_request_in_a_loop_is_not(served, caplog):
@@ -472,9 +474,11 @@ def test_each_change_of_mode_is_logged_though_the_same_request_in_a_loop_is_not(
         for _ in range(10):
             client.call("mode", mode="run")
         client.call("mode", mode="learn")  # a change within the interval: the log must say so
+        client.call("mode", mode="run")  # and back: the journal ends in the robot's mode
     lines = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO
              and r.getMessage().startswith("control: ")]
-    assert lines == ["control: mode {'mode': 'run'}", "control: mode {'mode': 'learn'}"]
+    assert lines == ["control: mode {'mode': 'run'}", "control: mode {'mode': 'learn'}",
+                     "control: mode {'mode': 'run'} (and 9 more since it was last logged)"]
 
 
 def test_what_one_client_can_make_the_daemon_hold_is_bounded(tmp_path):
