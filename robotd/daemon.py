@@ -80,6 +80,7 @@ class Daemon:
         self.paused = False
         self.episode = 0
         self._episode_start_s = 0.0
+        self._paused_at_s = 0.0
         self._stop_requested = False
         self._reload_requested = False
         self._closed = False
@@ -274,6 +275,12 @@ class Daemon:
     def _set_paused(self, paused: bool) -> dict[str, Any]:
         if not self._ready:
             return {"ok": False, "error": "the daemon is still starting"}
+        now_s = self.clock.monotonic()
+        if paused and not self.paused:
+            self._paused_at_s = now_s
+        elif self.paused and not paused:
+            # The episode's clock stood still while paused: its time-out is of running time.
+            self._episode_start_s += now_s - self._paused_at_s
         self.paused = paused
         if paused and self.hal is not None:
             self.hal.drive.stop()

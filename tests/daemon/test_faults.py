@@ -315,3 +315,23 @@ def test_an_export_before_any_save_leaves_a_failing_disk_alone(tmp_path: Path,
     finally:
         monkeypatch.undo()
         daemon.close()
+
+
+def test_time_spent_paused_does_not_count_against_the_episode_time_out(tmp_path: Path) -> None:
+    config = with_overrides(Config(), persist={"state_dir": str(tmp_path / "state")},
+                            telemetry={"endpoint": "tcp://127.0.0.1:*"},
+                            control={"endpoint": "tcp://127.0.0.1:*"},
+                            run={"episode_timeout_s": 6.0})
+    daemon = Daemon(config, clock=SimClock())
+    daemon.setup()
+    try:
+        _tick(daemon, 10)  # 1 s into the episode
+        assert daemon._set_paused(True)["ok"]
+        _tick(daemon, 80)  # 8 s paused
+        assert daemon._set_paused(False)["ok"]
+        _tick(daemon, 30)  # 3 s more: 4 s of running time, within the 6 s
+        assert daemon.episode == 0
+        _tick(daemon, 30)  # 7 s of running time: timed out
+        assert daemon.episode == 1
+    finally:
+        daemon.close()
