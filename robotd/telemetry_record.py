@@ -103,13 +103,19 @@ class RecordingWriter:
         file, self._file = self._file, None
         if file is None:
             return
+        error: OSError | None = None
         try:
             file.flush()
             os.fsync(file.fileno())
         except OSError as exc:
-            raise RecordingError(f"cannot write {self.path}: {exc.strerror or exc}") from None
-        finally:
-            file.close()
+            error = exc
+        try:
+            file.close()  # after a failed flush this tries again, fails again, and closes
+        except OSError as exc:
+            error = error or exc
+        if error is not None:
+            raise RecordingError(f"cannot write {self.path}: {error.strerror or error} (of "
+                                 f"{self.count} messages, the last ones may be missing)")
 
     def __enter__(self) -> RecordingWriter:
         return self

@@ -116,3 +116,13 @@ def test_unreadable_paths(tmp_path):
         RecordingReader(tmp_path)
     with pytest.raises(RecordingError, match="cannot create"):
         RecordingWriter(tmp_path / "no" / "dir" / "x", endpoints=[], created_t=0.0)
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_full_disk_at_close_is_a_recording_error_not_an_os_error():
+    writer = RecordingWriter("/dev/full", endpoints=[], created_t=0.0, overwrite=True)
+    writer.write(1.0, 0.0, "health", msgpack.packb({"seq": 1}))
+    with pytest.raises(RecordingError, match=r"cannot write /dev/full: No space left on "
+                                             r"device \(of 1 messages"):
+        writer.close()
+    writer.close()  # closed for good: idempotent
