@@ -182,8 +182,15 @@ class Daemon:
         info = {"pid": os.getpid(), "telemetry": self.telemetry.endpoint,
                 "control": self.control.endpoint, "robot": self.robot_id}
         tmp = state_dir / f".endpoints.json.{os.getpid()}"
-        tmp.write_text(json.dumps(info) + "\n")
-        tmp.replace(state_dir / "endpoints.json")
+        try:
+            tmp.write_text(json.dumps(info) + "\n")
+            tmp.replace(state_dir / "endpoints.json")
+        except OSError as exc:
+            # Only a convenience for the clients on this machine: the robot runs without it.
+            tmp.unlink(missing_ok=True)
+            log.warning("cannot write %s (%s): clients must be given the endpoints "
+                        "(telemetry %s, control %s)", state_dir / "endpoints.json",
+                        exc.strerror or exc, info["telemetry"], info["control"])
 
     def _remove_endpoints(self) -> None:
         # A stopped daemon has no endpoints: a client must not read a dead pid's ports.

@@ -137,16 +137,21 @@ class TableStore:
         """
         self._ensure_dir()
         probe = self.state_dir / ".robotd-write-test"
+        created = False
         try:
             fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o640)
+            created = True
             try:
                 os.write(fd, b"robotd")
             finally:
                 os.close(fd)
-            probe.unlink()
         except OSError as exc:
             raise TableError(f"{self.state_dir}: the state directory is not writable: "
                              f"{exc.strerror or exc}") from None
+        finally:
+            if created:  # also when the write failed (a full disk): leave nothing behind
+                with contextlib.suppress(OSError):
+                    probe.unlink()
 
     def _ensure_dir(self) -> None:
         try:

@@ -335,3 +335,30 @@ def test_time_spent_paused_does_not_count_against_the_episode_time_out(tmp_path:
         assert daemon.episode == 1
     finally:
         daemon.close()
+
+
+def test_a_daemon_that_cannot_write_its_endpoints_file_runs_without_it(
+        tmp_path: Path, monkeypatch, caplog) -> None:
+    import errno
+
+    real_write_text = Path.write_text
+
+    def full(self: Path, *args: Any, **kwargs: Any) -> int:
+        if self.name.startswith(".endpoints.json"):
+            real_write_text(self, "{")  # a part written, then the disk is full
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real_write_text(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", full)
+    daemon = _daemon(tmp_path, max_ticks=3)
+    with caplog.at_level("WARNING", logger="robotd.daemon"):
+        daemon.setup()
+    try:
+        _tick(daemon, 3)
+        assert daemon.tick_count == 3
+        state = tmp_path / "state"
+        assert not list(state.glob("*endpoints*")) and not list(state.glob(".endpoints*"))
+        assert any("cannot write" in r.getMessage() and "No space left" in r.getMessage()
+                   for r in caplog.records)
+    finally:
+        daemon.close()

@@ -256,6 +256,15 @@ def test_check_writable(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None
     monkeypatch.setattr(os, "open", read_only)
     with pytest.raises(TableError, match="not writable: Read-only file system"):
         TableStore(tmp_path / "new").check_writable()
+    monkeypatch.setattr(os, "open", real_open)
+
+    def full(fd: int, data: bytes) -> int:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "write", full)  # the probe is created, but a full disk takes nothing
+    with pytest.raises(TableError, match="not writable: No space left on device"):
+        TableStore(tmp_path / "new").check_writable()
+    assert _names(tmp_path / "new") == []  # and the probe is not left behind
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes to read-only directories")
