@@ -18,6 +18,7 @@ import collections
 import gc
 import json
 import logging
+import math
 import os
 import signal
 import time
@@ -316,7 +317,8 @@ class Daemon:
         retry_in_s = self.autosaver.retry_in_s(now_s)
         if retry_in_s > 0:
             return {"ok": False, "error": f"the last save failed; the next try is in "
-                                          f"{retry_in_s:.0f} s (event tables_save_failed)"}
+                                          f"{math.ceil(retry_in_s)} s (event "
+                                          "tables_save_failed)"}
         # The save runs on the writer thread; its completion is an `event` (tables_saved).
         self._start_save("control")
         return {"ok": True, "saving": True}
@@ -330,8 +332,8 @@ class Daemon:
             retry_in_s = self.autosaver.retry_in_s(self.clock.monotonic())
             if retry_in_s > 0:
                 return {"ok": False, "error": f"no tables saved yet, and the last save failed; "
-                                              f"the next try is in {retry_in_s:.0f} s (event "
-                                              "tables_save_failed)"}
+                                              f"the next try is in {math.ceil(retry_in_s)} s "
+                                              "(event tables_save_failed)"}
             if not any(reason == "export" for reason, _ in self._saves):
                 self._start_save("export")
             return {"ok": False, "error": "no tables saved yet: a save has started, ask again "

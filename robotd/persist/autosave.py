@@ -289,6 +289,10 @@ class Autosaver:
         with self._cond:
             if result is not None:
                 self._events.extend(result.events)
+                if self._failures:  # the journal has only the errors: say that they ended
+                    log.warning("the tables are saved again (generation %d), after %d failed "
+                                "save%s", result.generation, self._failures,
+                                "s" if self._failures > 1 else "")
                 self._failures = 0
                 self._retry_after_s = float("-inf")
                 self.saves += 1

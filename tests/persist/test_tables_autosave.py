@@ -180,7 +180,8 @@ def test_flush_times_out_on_a_hung_disk(clock: SimClock) -> None:
     saver.close()
 
 
-def test_a_failed_save_stays_dirty_retries_with_backoff_and_reports(clock: SimClock) -> None:
+def test_a_failed_save_stays_dirty_retries_with_backoff_and_reports(
+        clock: SimClock, caplog: pytest.LogCaptureFixture) -> None:
     store = FakeStore()
     store.fail_with = TableError("tables.rbt: cannot save the tables: No space left on device")
     events = []
@@ -204,9 +205,13 @@ def test_a_failed_save_stays_dirty_retries_with_backoff_and_reports(clock: SimCl
         _started(saver.maybe_save(102.0, snap("b"))).exception(5)
         assert saver.flush(5) and saver.due_s() == 104.0
         store.fail_with = None
-        _started(saver.maybe_save(104.0, snap("c"))).result(5)
-        assert saver.flush(5)
+        with caplog.at_level("WARNING", logger="robotd.persist"):
+            _started(saver.maybe_save(104.0, snap("c"))).result(5)
+            assert saver.flush(5)
         assert store.saved == ["c"] and saver.due_s() is None
+        # the journal, which had only the errors, says that they ended
+        assert [r.getMessage() for r in caplog.records if "saved again" in r.getMessage()
+                ] == ["the tables are saved again (generation 1), after 2 failed saves"]
         saver.mark_dirty(200.0)
         assert saver.due_s() == 202.0  # the backoff is reset by a success
 
