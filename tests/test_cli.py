@@ -131,3 +131,20 @@ def test_a_caller_that_runs_without_the_collector_keeps_it_off(tmp_path) -> None
         assert not gc.isenabled()  # not turned on at READY=1, nor after
     finally:
         gc.enable()
+
+
+def test_a_ctrl_c_while_the_modules_load_exits_130_without_a_traceback() -> None:
+    # The KeyboardInterrupt is raised by the import of robotd.cli itself.
+    code = ("import sys, builtins\n"
+            "real = builtins.__import__\n"
+            "def interrupted(name, *args, **kwargs):\n"
+            "    if name == 'robotd.cli':\n"
+            "        raise KeyboardInterrupt\n"
+            "    return real(name, *args, **kwargs)\n"
+            "builtins.__import__ = interrupted\n"
+            "from robotd.__main__ import entry\n"
+            "sys.exit(entry())\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=60)
+    assert result.returncode == 130
+    assert "Traceback" not in result.stderr
