@@ -119,6 +119,32 @@ def _add_record_command(record: argparse.ArgumentParser) -> None:
     record.set_defaults(handler=_handler("robotd.watch:cmd_record"))
 
 
+def _add_ctl_command(ctl: argparse.ArgumentParser) -> None:
+    ctl.add_argument("--endpoint", metavar="E",
+                     help="the control endpoint (default: --state-dir's running daemon, else "
+                          "tcp://127.0.0.1:5556)")
+    ctl.add_argument("--state-dir", metavar="D",
+                     help="ask the daemon running on this state directory (its endpoints.json)")
+    ctl.add_argument("--server-key", metavar="FILE", help="a CURVE server's public key file")
+    ctl.add_argument("--client-key", metavar="FILE",
+                     help="this client's CURVE secret key file (authorised on the robot)")
+    ctl.add_argument("--timeout", type=float, default=5.0, metavar="S",
+                     help="give up after S seconds without a reply (default 5)")
+    ctl.add_argument("--json", action="store_true", help="the reply as one JSON document")
+    ctl_sub = ctl.add_subparsers(dest="cmd", metavar="REQUEST", required=True,
+                                 parser_class=_Parser)
+    ctl_sub.add_parser("status", help="the daemon's state")
+    ctl_sub.add_parser("pause", help="stop the wheels and the learning until resume")
+    ctl_sub.add_parser("resume", help="go on after a pause")
+    mode = ctl_sub.add_parser("mode", help="learn (learning online) or run (no learning)")
+    mode.add_argument("mode", choices=("learn", "run"))
+    ctl_sub.add_parser("save", help="save the tables now (on the daemon's state directory)")
+    export = ctl_sub.add_parser("export", help="copy the daemon's current tables to a file")
+    export.add_argument("-o", "--output", required=True, metavar="FILE")
+    export.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
+    ctl.set_defaults(handler=_handler("robotd.ctl:cmd_ctl"))
+
+
 def _add_replay_command(replay: argparse.ArgumentParser) -> None:
     replay.add_argument("file", metavar="FILE")
     replay.add_argument("--publish", metavar="ENDPOINT", help="re-publish on this endpoint")
@@ -256,6 +282,8 @@ _COMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None]]] = {
     "watch": ("live view of one robot's telemetry, or a fleet's", _add_watch_command),
     "record": ("record telemetry to a file", _add_record_command),
     "replay": ("print or re-publish a telemetry recording", _add_replay_command),
+    "ctl": ("ask a running daemon: status, pause, resume, mode, save, export",
+            _add_ctl_command),
     "hal": ("hardware bring-up", _add_hal_command),
     "plan": ("the reactive behaviour plan (SBM/DBM trees)", _add_plan_command),
     "tables": ("inspect, export, import and compare learned tables", _add_tables_command),
