@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -92,16 +91,13 @@ def _write_export(reply: dict[str, Any], output: Path) -> dict[str, Any]:
     """Check the exported file as a tables file, then write it as ``tables export`` does."""
     from robotd.errors import TableError
     from robotd.persist.format import read_header
-    from robotd.persist.fsutil import publish
+    from robotd.persist.transfer import publish_tables
 
     data = reply.get("file")
     if not isinstance(data, bytes):
         raise TableError("export: the reply holds no tables file")
     header = read_header(data, "the exported tables")
-    try:
-        publish(data, output, mode=0o644)
-    except OSError as exc:
-        raise TableError(f"{output}: cannot write: {exc.strerror or exc}") from None
+    publish_tables(data, output, output)
     return {"output": str(output), "bytes": len(data), "generation": header.generation}
 
 
@@ -120,4 +116,4 @@ def _print_plain(cmd: str, reply: dict[str, Any]) -> None:
         print(f"wrote {reply['output']} ({reply['bytes']} bytes, generation "
               f"{reply['generation']})")
         return
-    print(" ".join(f"{k} {v}" for k, v in sorted(reply.items())) or "ok", file=sys.stdout)
+    print(" ".join(f"{k} {v}" for k, v in sorted(reply.items())) or "ok")

@@ -67,11 +67,20 @@ def export_tables(state_dir: str | os.PathLike[str], output: str, *,
             raise TableError(f"standard output: the export was not written whole: "
                              f"{exc.strerror or exc}") from None
     else:
-        try:
-            publish(data, target, mode=0o644)
-        except OSError as exc:
-            raise TableError(f"{output}: cannot write: {exc.strerror or exc}") from None
+        publish_tables(data, target, output)
     return ExportResult(file=loaded, output=output, from_backup=from_backup)
+
+
+def publish_tables(data: bytes, target: Path, name: str | os.PathLike[str]) -> None:
+    """Write a tables file's bytes atomically to ``target``, readable by all.
+
+    ``target`` comes from :func:`check_tables_output`; a failure is a TableError naming
+    ``name``.
+    """
+    try:
+        publish(data, target, mode=0o644)
+    except OSError as exc:
+        raise TableError(f"{os.fspath(name)}: cannot write: {exc.strerror or exc}") from None
 
 
 def check_tables_output(output: str | os.PathLike[str], *, force: bool,
@@ -150,10 +159,7 @@ def write_tables_file(path: str | os.PathLike[str], tables: TableSet, *,
     target = check_tables_output(path, force=force)
     now_s = time.time()
     data = encode(tables, generation=generation, created_s=now_s, saved_s=now_s)
-    try:
-        publish(data, target, mode=0o644)
-    except OSError as exc:
-        raise TableError(f"{target}: cannot write: {exc.strerror or exc}") from None
+    publish_tables(data, target, target)
     return len(data)
 
 
