@@ -34,7 +34,7 @@ import zmq
 from robotd.control_client import ControlClient, ControlError, request
 from robotd.errors import RobotdError
 from robotd.records import record
-from robotd.zmq_util import HANDSHAKE_IVL_MS, bind_socket, check_endpoint, is_loopback
+from robotd.zmq_util import HANDSHAKE_IVL_MS, IpcFile, bind_socket, check_endpoint, is_loopback
 
 # Annotations only: the config module is not light, and robotd.curve (with z85 and datetime,
 # ~1.5 ms of a start) is imported only for a CURVE socket.
@@ -124,6 +124,7 @@ class ControlServer:
         self._zap: ZapHandler | None = None
         self._closed = False
         self._endpoint = ""
+        self._ipc_file: IpcFile | None = None  # an ipc:// endpoint's file, removed on close
         self._server_keys: KeyPair | None = None
         self._packer = msgpack.Packer(use_bin_type=True)
         self.requests = 0
@@ -213,6 +214,7 @@ class ControlServer:
         except RobotdError:
             sock.close(0)
             raise
+        self._ipc_file = IpcFile.of(self._endpoint)
         return sock
 
     @property
@@ -251,6 +253,9 @@ class ControlServer:
         if self._own_context and self._context is not None:
             self._context.term()
             self._context = None
+        if self._ipc_file is not None:
+            self._ipc_file.remove()
+            self._ipc_file = None
 
     def __enter__(self) -> ControlServer:
         self.open()

@@ -35,7 +35,7 @@ import zmq
 from robotd.errors import RobotdError
 from robotd.telemetry_pack import make_packer
 from robotd.telemetry_schema import LEVELS, SCHEMA_VERSION, TOPICS, TelemetryStats
-from robotd.zmq_util import HANDSHAKE_IVL_MS, bind_socket
+from robotd.zmq_util import HANDSHAKE_IVL_MS, IpcFile, bind_socket
 
 if TYPE_CHECKING:  # annotations only: ``robotd watch`` imports this module, and fast
     from robotd.clock import Clock
@@ -143,6 +143,7 @@ class TelemetryPublisher:
         self._sock: zmq.Socket[bytes] | None = None
         self._closed = False
         self._endpoint = ""
+        self._ipc_file: IpcFile | None = None  # an ipc:// endpoint's file, removed on close
         self._pack = make_packer(default=_plain)
         self._topic_frames: dict[str, bytes] = {topic: topic.encode() for topic in TOPICS}
         self._seq: dict[str, int] = dict.fromkeys(TOPICS, 0)
@@ -177,6 +178,7 @@ class TelemetryPublisher:
             sock.close(0)
             self._release_context()
             raise
+        self._ipc_file = IpcFile.of(self._endpoint)
         self._sock = sock
         self._make_buckets()
         return self._endpoint
@@ -219,6 +221,9 @@ class TelemetryPublisher:
                     self._send_event(sock)
             sock.close(linger=int(linger_s * 1000) if linger_s > 0 else 0)
         self._release_context()
+        if self._ipc_file is not None:
+            self._ipc_file.remove()
+            self._ipc_file = None
 
     def _release_context(self) -> None:
         if self._own_context and self._context is not None:

@@ -29,7 +29,7 @@ from robotd.telemetry import TelemetryError, decode_payload
 from robotd.telemetry_record import RecordingReader, RecordingWriter
 from robotd.telemetry_schema import TOPICS
 from robotd.watch_view import FleetView, json_line, plain_line
-from robotd.zmq_util import bind_socket, connect_socket
+from robotd.zmq_util import IpcFile, bind_socket, connect_socket
 
 DEFAULT_ENDPOINT = "tcp://127.0.0.1:5555"
 POLL_SLICE_S = 0.2  # how often an idle loop wakes (redraws, checks deadlines, sees Ctrl-C)
@@ -271,8 +271,10 @@ def _republish(reader: RecordingReader, endpoint: str, *, speed: float) -> None:
     # of sending the first messages to nobody (ZeroMQ's slow-joiner problem).
     sock: zmq.Socket[bytes] = context.socket(zmq.XPUB)
     sock.setsockopt(zmq.LINGER, 2000)  # a tool, not the daemon: let the tail get delivered
+    ipc_file: IpcFile | None = None
     try:
         bound = bind_socket(sock, endpoint, "replay socket")
+        ipc_file = IpcFile.of(bound)
         _wait_for_subscriber(sock, bound)
         start_s = time.monotonic()
         sent = 0
@@ -289,6 +291,8 @@ def _republish(reader: RecordingReader, endpoint: str, *, speed: float) -> None:
     finally:
         sock.close()
         context.term()
+        if ipc_file is not None:
+            ipc_file.remove()
 
 
 def _wait_for_subscriber(sock: zmq.Socket[bytes], endpoint: str) -> None:

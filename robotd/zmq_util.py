@@ -9,6 +9,8 @@ an endpoint's shape before ZeroMQ sees it, and turns ZeroMQ's own refusals into 
 from __future__ import annotations
 
 import ipaddress
+import os
+import stat
 
 import zmq
 
@@ -119,3 +121,41 @@ def last_endpoint(sock: zmq.Socket[bytes]) -> str:
     text = raw.decode("utf-8", "replace") if isinstance(raw, bytes) else str(raw)
     return text.rstrip("\x00")
 
+
+
+class IpcFile:
+    """The socket file a bound ``ipc://`` endpoint made, to remove when the socket closes.
+
+    libzmq (4.2 and later) leaves the file behind on close: whoever binds removes it.  The
+    file's device and inode are kept from the bind, so that a file some other process has
+    since bound at the same path (libzmq replaces an existing one) is left alone.
+    """
+
+    def __init__(self, path: str, device: int, inode: int) -> None:
+        self.path = path
+        self._identity = (device, inode)
+
+    @classmethod
+    def of(cls, endpoint: str) -> IpcFile | None:
+        """The file of a bound endpoint (as :func:`bind_socket` returns it); None if not ipc."""
+        scheme, _, path = endpoint.partition("://")
+        if scheme != "ipc" or not path or path.startswith("@"):  # "@": the abstract namespace
+            return None
+        try:
+            info = os.stat(path)
+        except OSError:
+            return None
+        if not stat.S_ISSOCK(info.st_mode):
+            return None
+        return cls(path, info.st_dev, info.st_ino)
+
+    def remove(self) -> bool:
+        """Unlink the file if it is still the one bound; True if it was removed."""
+        try:
+            info = os.stat(self.path)
+            if (info.st_dev, info.st_ino) != self._identity:
+                return False  # bound again since, by someone else: theirs now
+            os.unlink(self.path)
+        except OSError:
+            return False  # gone already, or not ours to remove
+        return True

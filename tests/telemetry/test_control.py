@@ -298,6 +298,8 @@ def test_ipc_endpoint_and_close_twice(tmp_path):
         server.close()
         server.close()
     assert server.poll() == 0
+    # libzmq leaves the socket file behind on close: the server removes what it bound
+    assert not (tmp_path / "control.sock").exists()
 
 
 # --- fuzzing ---------------------------------------------------------------------------------

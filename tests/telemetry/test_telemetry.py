@@ -307,8 +307,21 @@ def test_ipc_endpoints_bind_and_report_themselves(clock, tmp_path, zctx):
     assert publisher.endpoint == endpoint
     sub = subscribe(zctx, endpoint, b"health")
     join(publisher, clock, sub)
+    assert (tmp_path / "telemetry.sock").is_socket()
     publisher.close()
     sub.close()
+    # libzmq leaves the socket file behind on close: the publisher removes what it bound
+    assert not (tmp_path / "telemetry.sock").exists()
+
+
+def test_a_socket_file_bound_again_by_another_publisher_is_left_to_it(clock, tmp_path):
+    endpoint = f"ipc://{tmp_path}/telemetry.sock"
+    first = make_publisher(clock, endpoint=endpoint)
+    second = make_publisher(clock, endpoint=endpoint)  # libzmq replaces the file
+    first.close()
+    assert (tmp_path / "telemetry.sock").is_socket()  # the second one's: not first's to remove
+    second.close()
+    assert not (tmp_path / "telemetry.sock").exists()
 
 
 def test_check_message_finds_what_is_wrong():

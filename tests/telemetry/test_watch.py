@@ -285,6 +285,29 @@ def test_replay_republishes_with_the_original_timing_scaled(tmp_path, zctx):
     assert 0.3 < span_s < 1.2  # 0.9 s of recording at twice the speed: 0.45 s
 
 
+def test_replay_on_ipc_removes_its_socket_file(tmp_path, zctx):
+    path = tmp_path / "run.rtlm"
+    with RecordingWriter(path, endpoints=[], created_t=0.0) as writer:
+        writer.write(1.0, 0.0, "health", msgpack.packb({"robot": "r9", "seq": 1}))
+    socket_file = tmp_path / "replay.sock"
+    proc = robotd("replay", str(path), "--publish", f"ipc://{socket_file}")
+    sub = zctx.socket(zmq.SUB)
+    sub.setsockopt(zmq.LINGER, 0)
+    sub.setsockopt(zmq.SUBSCRIBE, b"")
+    sub.connect(f"ipc://{socket_file}")
+    try:
+        assert sub.poll(int(PROCESS_TIMEOUT_S * 1000)), "nothing replayed"
+        assert msgpack.unpackb(sub.recv_multipart()[1])["seq"] == 1
+        _out, err = proc.communicate(timeout=PROCESS_TIMEOUT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        sub.close()
+    assert proc.returncode == 0, err
+    assert not socket_file.exists()  # libzmq leaves it behind: the replay removes it
+
+
 def test_json_mapping_and_the_fleet_table():
     assert to_jsonable({"b": b"\x00\x01", "nan": float("nan"), 3: (1, 2.5)}) == {
         "b": {"$b64": "AAE="}, "nan": None, "3": [1, 2.5]}
