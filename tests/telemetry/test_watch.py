@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import pty
@@ -11,6 +12,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 
 import msgpack
 import pytest
@@ -240,6 +242,24 @@ def test_record_keeps_an_existing_file_unless_forced(tmp_path, publisher, clock)
     assert code == 0, err
 
 
+@contextlib.contextmanager
+def replaying(zctx: zmq.Context, path, endpoint: str, *args: str
+              ) -> Iterator[tuple[subprocess.Popen, zmq.Socket]]:
+    """`robotd replay PATH --publish ENDPOINT`, and a SUB socket on it; both ended after."""
+    proc = robotd("replay", str(path), "--publish", endpoint, *args)
+    sub = zctx.socket(zmq.SUB)
+    sub.setsockopt(zmq.LINGER, 0)
+    sub.setsockopt(zmq.SUBSCRIBE, b"")
+    sub.connect(endpoint)
+    try:
+        yield proc, sub
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        sub.close()
+
+
 def test_replay_of_a_damaged_recording_prints_what_is_good_then_fails(tmp_path):
     path = tmp_path / "run.rtlm"
     with RecordingWriter(path, endpoints=[], created_t=0.0) as writer:
@@ -260,25 +280,14 @@ def test_replay_republishes_with_the_original_timing_scaled(tmp_path, zctx):
     with RecordingWriter(path, endpoints=[], created_t=0.0) as writer:
         for i in range(10):
             writer.write(1.0 + i, i * 0.1, "health", msgpack.packb({"robot": "r9", "seq": i}))
-    endpoint = f"tcp://127.0.0.1:{free_port()}"
-    proc = robotd("replay", str(path), "--publish", endpoint, "--speed", "2")
-    sub = zctx.socket(zmq.SUB)
-    sub.setsockopt(zmq.LINGER, 0)
-    sub.setsockopt(zmq.SUBSCRIBE, b"")
-    sub.connect(endpoint)
     arrivals: list[tuple[float, int]] = []
-    try:
+    with replaying(zctx, path, f"tcp://127.0.0.1:{free_port()}", "--speed", "2") as (proc, sub):
         deadline = time.monotonic() + PROCESS_TIMEOUT_S
         while len(arrivals) < 10 and time.monotonic() < deadline:
             if sub.poll(100):
                 _topic, payload = sub.recv_multipart()
                 arrivals.append((time.monotonic(), msgpack.unpackb(payload)["seq"]))
         _out, err = proc.communicate(timeout=PROCESS_TIMEOUT_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-        sub.close()
     assert proc.returncode == 0, err
     assert [seq for _, seq in arrivals] == list(range(10))
     span_s = arrivals[-1][0] - arrivals[0][0]
@@ -290,20 +299,10 @@ def test_replay_on_ipc_removes_its_socket_file(tmp_path, zctx):
     with RecordingWriter(path, endpoints=[], created_t=0.0) as writer:
         writer.write(1.0, 0.0, "health", msgpack.packb({"robot": "r9", "seq": 1}))
     socket_file = tmp_path / "replay.sock"
-    proc = robotd("replay", str(path), "--publish", f"ipc://{socket_file}")
-    sub = zctx.socket(zmq.SUB)
-    sub.setsockopt(zmq.LINGER, 0)
-    sub.setsockopt(zmq.SUBSCRIBE, b"")
-    sub.connect(f"ipc://{socket_file}")
-    try:
+    with replaying(zctx, path, f"ipc://{socket_file}") as (proc, sub):
         assert sub.poll(int(PROCESS_TIMEOUT_S * 1000)), "nothing replayed"
         assert msgpack.unpackb(sub.recv_multipart()[1])["seq"] == 1
         _out, err = proc.communicate(timeout=PROCESS_TIMEOUT_S)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-        sub.close()
     assert proc.returncode == 0, err
     assert not socket_file.exists()  # libzmq leaves it behind: the replay removes it
 
