@@ -258,10 +258,23 @@ class Daemon:
         self._reload_requested = True
 
     def install_signal_handlers(self) -> None:
-        """SIGTERM/SIGINT stop, SIGHUP reloads; handlers only set flags."""
+        """SIGTERM/SIGINT stop, SIGHUP reloads; handlers only set flags.
+
+        A SIGINT while a stop is under way (Ctrl-C again) exits at once, with 130 and without
+        the last save: the operator has decided not to wait.  The files on disk stay whole (a
+        save replaces them atomically); what was learned since the last save is lost.
+        SIGTERM never forces: systemd sends it once, and SIGKILL after ``TimeoutStopSec``.
+        """
 
         def stop(signum: int, frame: FrameType | None) -> None:
+            if signum == signal.SIGINT and self._stop_requested:
+                os.write(2, b"robotd: interrupted while stopping: exiting at once; what was "
+                            b"learned since the last save is lost\n")
+                os._exit(130)
             self.request_stop()
+            if signum == signal.SIGINT:
+                log.info("stopping: saving the tables (Ctrl-C again to exit at once, "
+                         "without saving)")
 
         def reload(signum: int, frame: FrameType | None) -> None:
             self.request_reload()
