@@ -551,8 +551,15 @@ class Daemon:
     def status(self) -> dict[str, Any]:
         """The reply to the control command ``status``."""
         asm = self.brain.telemetry()["asm"] if self.brain is not None else {}
-        return {**self.health(), "robot": self.robot_id, "hal": self.config.hal.url,
-                "version": _version(), "task": asm.get("task"),
+        # What every health message carries besides health() (the publisher adds its own
+        # counters), and the control socket's: one reply tells whether messages are lost.
+        counters: dict[str, Any] = {}
+        if self.telemetry is not None:
+            counters["telemetry"] = self.telemetry.stats
+        if self.control is not None:
+            counters["control"] = self.control.stats
+        return {**self.health(), **counters, "robot": self.robot_id,
+                "hal": self.config.hal.url, "version": _version(), "task": asm.get("task"),
                 "action_pattern": asm.get("action_pattern")}
 
     def _status_line(self) -> str:

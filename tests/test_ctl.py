@@ -61,6 +61,10 @@ def test_status_pause_mode_and_resume_reach_the_daemon(running, capsys) -> None:
     code, out, _ = ctl(capsys, "--state-dir", str(state), "--json", "status")
     status = json.loads(out)
     assert code == 0 and status["mode"] == "run" and status["paused"] is True
+    # the counters a health message carries, and the control socket's own
+    assert {"sent", "dropped", "events_dropped", "encode_errors"} <= set(status["telemetry"])
+    assert status["control"]["requests"] >= 4 and status["control"]["errors"] == 0
+    assert status["control"]["replies_dropped"] == 0
     assert ctl(capsys, "--state-dir", str(state), "resume")[0] == 0
     assert not daemon.paused
 
