@@ -119,27 +119,48 @@ def _add_record_command(record: argparse.ArgumentParser) -> None:
     record.set_defaults(handler=_handler("robotd.watch:cmd_record"))
 
 
+def _add_ctl_options(parser: argparse.ArgumentParser, *, defaults: bool) -> None:
+    """``robotd ctl``'s options, given before the request or after it (``status --json``).
+
+    On ``ctl`` itself with their defaults; on each request's parser without any (SUPPRESS),
+    so that a request's parser leaves what was given before the request as it was.
+    """
+    def default(value: object) -> object:
+        return value if defaults else argparse.SUPPRESS
+
+    parser.add_argument("--endpoint", metavar="E", default=default(None),
+                        help="the control endpoint (default: --state-dir's running daemon, "
+                             "else tcp://127.0.0.1:5556)")
+    parser.add_argument("--state-dir", metavar="D", default=default(None),
+                        help="ask the daemon running on this state directory (its "
+                             "endpoints.json)")
+    parser.add_argument("--server-key", metavar="FILE", default=default(None),
+                        help="a CURVE server's public key file")
+    parser.add_argument("--client-key", metavar="FILE", default=default(None),
+                        help="this client's CURVE secret key file (authorised on the robot)")
+    parser.add_argument("--timeout", type=float, metavar="S", default=default(5.0),
+                        help="give up after S seconds without a reply (default 5)")
+    parser.add_argument("--json", action="store_true", default=default(False),
+                        help="the reply as one JSON document")
+
+
 def _add_ctl_command(ctl: argparse.ArgumentParser) -> None:
-    ctl.add_argument("--endpoint", metavar="E",
-                     help="the control endpoint (default: --state-dir's running daemon, else "
-                          "tcp://127.0.0.1:5556)")
-    ctl.add_argument("--state-dir", metavar="D",
-                     help="ask the daemon running on this state directory (its endpoints.json)")
-    ctl.add_argument("--server-key", metavar="FILE", help="a CURVE server's public key file")
-    ctl.add_argument("--client-key", metavar="FILE",
-                     help="this client's CURVE secret key file (authorised on the robot)")
-    ctl.add_argument("--timeout", type=float, default=5.0, metavar="S",
-                     help="give up after S seconds without a reply (default 5)")
-    ctl.add_argument("--json", action="store_true", help="the reply as one JSON document")
+    _add_ctl_options(ctl, defaults=True)
+    options = _Parser(add_help=False)
+    _add_ctl_options(options, defaults=False)
     ctl_sub = ctl.add_subparsers(dest="cmd", metavar="REQUEST", required=True,
                                  parser_class=_Parser)
-    ctl_sub.add_parser("status", help="the daemon's state")
-    ctl_sub.add_parser("pause", help="stop the wheels and the learning until resume")
-    ctl_sub.add_parser("resume", help="go on after a pause")
-    mode = ctl_sub.add_parser("mode", help="learn (learning online) or run (no learning)")
+    ctl_sub.add_parser("status", help="the daemon's state", parents=[options])
+    ctl_sub.add_parser("pause", help="stop the wheels and the learning until resume",
+                       parents=[options])
+    ctl_sub.add_parser("resume", help="go on after a pause", parents=[options])
+    mode = ctl_sub.add_parser("mode", help="learn (learning online) or run (no learning)",
+                              parents=[options])
     mode.add_argument("mode", choices=("learn", "run"))
-    ctl_sub.add_parser("save", help="save the tables now (on the daemon's state directory)")
-    export = ctl_sub.add_parser("export", help="copy the daemon's current tables to a file")
+    ctl_sub.add_parser("save", help="save the tables now (on the daemon's state directory)",
+                       parents=[options])
+    export = ctl_sub.add_parser("export", help="copy the daemon's current tables to a file",
+                                parents=[options])
     export.add_argument("-o", "--output", required=True, metavar="FILE")
     export.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     ctl.set_defaults(handler=_handler("robotd.ctl:cmd_ctl"))

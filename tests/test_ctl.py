@@ -67,6 +67,11 @@ def test_status_pause_mode_and_resume_reach_the_daemon(running, capsys) -> None:
     assert status["control"]["replies_dropped"] == 0
     assert ctl(capsys, "--state-dir", str(state), "resume")[0] == 0
     assert not daemon.paused
+    # the options may follow the request too, and one given before it is kept
+    code, out, _ = ctl(capsys, "mode", "learn", "--state-dir", str(state), "--json")
+    assert code == 0 and json.loads(out)["mode"] == "learn"
+    code, out, _ = ctl(capsys, "--json", "status", "--state-dir", str(state))
+    assert code == 0 and json.loads(out)["mode"] == "learn"
 
 
 def test_export_writes_the_daemons_tables_and_keeps_an_existing_file(
