@@ -214,7 +214,7 @@ class ControlServer:
         except RobotdError:
             sock.close(0)
             raise
-        self._ipc_file = IpcFile.of(self._endpoint)
+        self._ipc_file = IpcFile.of(self._endpoint, endpoint)
         return sock
 
     @property
@@ -245,6 +245,9 @@ class ControlServer:
         """Close the socket and the ZAP handler.  Idempotent."""
         self._closed = True
         sock, self._sock = self._sock, None
+        if self._ipc_file is not None:
+            self._ipc_file.remove()
+            self._ipc_file = None
         if sock is not None:
             sock.close(0)
         if self._zap is not None:
@@ -253,9 +256,6 @@ class ControlServer:
         if self._own_context and self._context is not None:
             self._context.term()
             self._context = None
-        if self._ipc_file is not None:
-            self._ipc_file.remove()
-            self._ipc_file = None
 
     def __enter__(self) -> ControlServer:
         self.open()

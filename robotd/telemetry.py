@@ -178,7 +178,7 @@ class TelemetryPublisher:
             sock.close(0)
             self._release_context()
             raise
-        self._ipc_file = IpcFile.of(self._endpoint)
+        self._ipc_file = IpcFile.of(self._endpoint, self.config.endpoint)
         self._sock = sock
         self._make_buckets()
         return self._endpoint
@@ -219,11 +219,11 @@ class TelemetryPublisher:
             if linger_s > 0:
                 while self._events:
                     self._send_event(sock)
+            if self._ipc_file is not None:
+                self._ipc_file.remove()
+                self._ipc_file = None
             sock.close(linger=int(linger_s * 1000) if linger_s > 0 else 0)
         self._release_context()
-        if self._ipc_file is not None:
-            self._ipc_file.remove()
-            self._ipc_file = None
 
     def _release_context(self) -> None:
         if self._own_context and self._context is not None:

@@ -274,7 +274,7 @@ def _republish(reader: RecordingReader, endpoint: str, *, speed: float) -> None:
     ipc_file: IpcFile | None = None
     try:
         bound = bind_socket(sock, endpoint, "replay socket")
-        ipc_file = IpcFile.of(bound)
+        ipc_file = IpcFile.of(bound, endpoint)
         _wait_for_subscriber(sock, bound)
         start_s = time.monotonic()
         sent = 0
@@ -289,10 +289,10 @@ def _republish(reader: RecordingReader, endpoint: str, *, speed: float) -> None:
                 sent += 1
         print(f"robotd: replayed {sent} messages on {bound}", file=sys.stderr)
     finally:
-        sock.close()
-        context.term()
         if ipc_file is not None:
             ipc_file.remove()
+        sock.close()
+        context.term()
 
 
 def _wait_for_subscriber(sock: zmq.Socket[bytes], endpoint: str) -> None:

@@ -8,6 +8,7 @@ an endpoint's shape before ZeroMQ sees it, and turns ZeroMQ's own refusals into 
 
 from __future__ import annotations
 
+import contextlib
 import ipaddress
 import os
 import stat
@@ -122,23 +123,29 @@ def last_endpoint(sock: zmq.Socket[bytes]) -> str:
     return text.rstrip("\x00")
 
 
-
 class IpcFile:
     """The socket file a bound ``ipc://`` endpoint made, to remove when the socket closes.
 
-    libzmq (4.2 and later) leaves the file behind on close: whoever binds removes it.  The
-    file's device and inode are kept from the bind, so that a file some other process has
-    since bound at the same path (libzmq replaces an existing one) is left alone.
+    libzmq (4.2 and later) leaves the file behind on close, and for ``ipc://*`` the folder
+    it made for it: whoever binds removes them, before closing the socket (connections made
+    stay up).  The file's device and inode are kept from the bind, so that a file some other
+    process has since bound at the same path (libzmq replaces an existing one) is left alone.
     """
 
-    def __init__(self, path: str, device: int, inode: int) -> None:
+    def __init__(self, path: str, device: int, inode: int, *, folder: str | None = None
+                 ) -> None:
         self.path = path
         self._identity = (device, inode)
+        self._folder = folder  # libzmq's own folder for a wildcard endpoint
 
     @classmethod
-    def of(cls, endpoint: str) -> IpcFile | None:
-        """The file of a bound endpoint (as :func:`bind_socket` returns it); None if not ipc."""
-        scheme, _, path = endpoint.partition("://")
+    def of(cls, bound: str, requested: str = "") -> IpcFile | None:
+        """The file of an endpoint as bound (:func:`bind_socket`'s result); None if not ipc.
+
+        ``requested`` is the endpoint as given: for ``ipc://*`` the file's folder is
+        libzmq's, made for it, and goes with it.
+        """
+        scheme, _, path = bound.partition("://")
         if scheme != "ipc" or not path or path.startswith("@"):  # "@": the abstract namespace
             return None
         try:
@@ -147,7 +154,8 @@ class IpcFile:
             return None
         if not stat.S_ISSOCK(info.st_mode):
             return None
-        return cls(path, info.st_dev, info.st_ino)
+        folder = os.path.dirname(path) if requested == "ipc://*" else None
+        return cls(path, info.st_dev, info.st_ino, folder=folder)
 
     def remove(self) -> bool:
         """Unlink the file if it is still the one bound; True if it was removed."""
@@ -158,4 +166,7 @@ class IpcFile:
             os.unlink(self.path)
         except OSError:
             return False  # gone already, or not ours to remove
+        if self._folder is not None:
+            with contextlib.suppress(OSError):  # not empty: something else is in it
+                os.rmdir(self._folder)
         return True

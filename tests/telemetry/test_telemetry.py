@@ -314,6 +314,15 @@ def test_ipc_endpoints_bind_and_report_themselves(clock, tmp_path, zctx):
     assert not (tmp_path / "telemetry.sock").exists()
 
 
+def test_a_wildcard_ipc_endpoint_leaves_neither_file_nor_folder(clock, tmp_path, monkeypatch):
+    monkeypatch.setenv("TMPDIR", str(tmp_path))  # where libzmq makes its folder for ipc://*
+    publisher = make_publisher(clock, endpoint="ipc://*")
+    assert publisher.endpoint.startswith(f"ipc://{tmp_path}/")
+    assert len(list(tmp_path.iterdir())) == 1  # libzmq's folder, with the socket in it
+    publisher.close()
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_socket_file_bound_again_by_another_publisher_is_left_to_it(clock, tmp_path):
     endpoint = f"ipc://{tmp_path}/telemetry.sock"
     first = make_publisher(clock, endpoint=endpoint)
