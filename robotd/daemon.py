@@ -104,6 +104,9 @@ class Daemon:
         #: the last save at shutdown failed or did not finish (the exit code says so)
         self.tables_lost = False
         self._tables_source = "fresh"  # what the tables came from at the start
+        # Where the loaded tables came from (imports, merges): every save carries it on, or
+        # the next import could not see that a file is merged in already.
+        self._tables_history: list[dict[str, Any]] = []
         self.hal: Hal | None = None
         self.brain: AsmBrain | None = None
         self.pipeline: Pipeline | None = None
@@ -171,6 +174,7 @@ class Daemon:
         if tables is not None:
             self.brain.load_state_dict({"tables": dict(tables.tables),
                                         "plan": dict(tables.plan)})
+            self._tables_history = list(tables.history)
             log.info("loaded the tables of %s from %s", tables.robot_id or "?", loaded.path)
         elif loaded.events:  # there were files, and none was intact (each was moved aside)
             log.warning("no intact tables in %s: starting with fresh tables (the damaged "
@@ -418,7 +422,8 @@ class Daemon:
         assert self.brain is not None
         state = self.brain.state_dict()
         return TableSet(tables=state["tables"], plan=state["plan"],
-                        signature=self.brain.signature(), robot_id=self.robot_id)
+                        signature=self.brain.signature(), robot_id=self.robot_id,
+                        history=self._tables_history)
 
     def _start_save(self, reason: str) -> None:
         if self.autosaver is None or self.brain is None:

@@ -42,15 +42,18 @@ def _experiment_config(config: Config, learner: str) -> Config:
                           asm={"plan": "pbig", "learn_plan": False})
 
 
-def _load_tables(path: str, brain: AsmBrain) -> None:
-    from robotd.persist import read_file
+def _load_tables(path: str, brain: AsmBrain) -> list[dict[str, Any]]:
+    """Load ``path`` into ``brain``; the history that tables learned on from it carry."""
+    from robotd.persist import check_signature, read_file
+    from robotd.persist.transfer import history_after
 
     file = read_file(path)
     tables = file.tables
-    from robotd.persist import check_signature
-
     check_signature(brain.signature(), tables.signature, path)
     brain.load_state_dict({"tables": dict(tables.tables), "plan": dict(tables.plan)})
+    # What is learned from here on holds FILE's experience: as if imported by replace, so
+    # that merging the result into a robot that holds FILE is refused (docs/tables.md).
+    return history_after(file, path)
 
 
 def run_seed(config: Config, *, learner: str, trials: int, starts: int, seed: int,
@@ -61,8 +64,9 @@ def run_seed(config: Config, *, learner: str, trials: int, starts: int, seed: in
     config = with_overrides(config, run={"seed": seed})
     brain = AsmBrain(config, mode="learn" if learn and learner != "hand" else "run",
                      seed=seed)
+    history: list[dict[str, Any]] = []
     if tables is not None:
-        _load_tables(tables, brain)
+        history = _load_tables(tables, brain)
     url = experiment_url(config, seed=seed, battery=1.0, drain=0.01)
     trial_results: list[EpisodeResult] = []
     eval_results: list[EpisodeResult] = []
@@ -82,7 +86,7 @@ def run_seed(config: Config, *, learner: str, trials: int, starts: int, seed: in
 
         state = brain.state_dict()
         learned = TableSet(state["tables"], state["plan"], brain.signature(),
-                           robot_id=f"sim-{seed}")
+                           robot_id=f"sim-{seed}", history=history)
         write_tables_file(save_tables, learned, force=force)
     return _summarise(learner, seed, trial_results, eval_results, starts)
 

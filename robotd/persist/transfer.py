@@ -119,6 +119,37 @@ def check_tables_output(output: str | os.PathLike[str], *, force: bool,
     return real
 
 
+def history_entry(op: ImportMode, incoming: TableFile,
+                  path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The history entry of tables taken in from ``incoming`` (read from ``path``)."""
+    return {"op": op, "robot": incoming.tables.robot_id,
+            "generation": incoming.header.generation, "saved_s": incoming.header.saved_s,
+            "created_s": incoming.header.created_s, "at_s": time.time(),
+            "file": os.path.basename(os.fspath(path))}
+
+
+def history_after(incoming: TableFile, path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The history of tables that start as ``incoming``'s and go on learning elsewhere."""
+    return [*incoming.tables.history, history_entry("replace", incoming, path)]
+
+
+def _held(history: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The imports whose experience tables still hold: the last replace, the merges since."""
+    held: list[dict[str, Any]] = []
+    for entry in history:
+        if entry.get("op") == "replace":
+            held = [entry]
+        elif entry.get("op") == "merge":
+            held.append(entry)
+    return held
+
+
+def _same_file(entry: dict[str, Any], robot: object, generation: object,
+               saved_s: object) -> bool:
+    return (entry.get("robot") == robot and entry.get("generation") == generation
+            and entry.get("saved_s") == saved_s)
+
+
 def _refuse_second_merge(current: TableFile, incoming: TableFile,
                          path: str | os.PathLike[str]) -> None:
     # Merging the same experience twice would count every one of its visits twice.
@@ -131,21 +162,39 @@ def _refuse_second_merge(current: TableFile, incoming: TableFile,
                          f"{current.header.generation}); merging would count their "
                          "experience twice (--mode replace goes back to it)")
     # The experience D holds: the file of its last replace, and what was merged since.
-    held: list[dict[str, object]] = []
-    for entry in current.tables.history:
-        if entry.get("op") == "replace":
-            held = [entry]
-        elif entry.get("op") == "merge":
-            held.append(entry)
+    held = _held(current.tables.history)
     for entry in held:
-        if (entry.get("robot") == incoming.tables.robot_id
-                and entry.get("generation") == incoming.header.generation
-                and entry.get("saved_s") == incoming.header.saved_s):
+        if _same_file(entry, incoming.tables.robot_id, incoming.header.generation,
+                      incoming.header.saved_s):
             how = "merged into" if entry.get("op") == "merge" else "the base of"
             raise TableError(f"{name}: generation {incoming.header.generation} of "
                              f"robot {incoming.tables.robot_id!r} is already {how} "
                              f"{current.source}; merging it again would count its "
                              "experience twice")
+    # What FILE holds by way of imports: D's own experience (it went to another robot and
+    # comes back), or a file D holds too.  D's own experience since its tables began (a
+    # replace import starts them anew; the store keeps created_s across it).
+    # A file is D's when its lineage (``created_s``, in entries since it was recorded) is
+    # D's, else when its robot is D's.
+    robot = current.tables.robot_id
+    replaced = [e for e in current.tables.history if e.get("op") == "replace"]
+    since_s = replaced[-1].get("at_s") if replaced else current.header.created_s
+    for entry in _held(incoming.tables.history):
+        saved_s = entry.get("saved_s")
+        lineage = entry.get("created_s")
+        mine = (lineage == current.header.created_s if lineage is not None
+                else bool(robot) and entry.get("robot") == robot)
+        own = (mine and isinstance(saved_s, (int, float))
+               and isinstance(since_s, (int, float)) and saved_s >= since_s)
+        shared = any(_same_file(mine, entry.get("robot"), entry.get("generation"), saved_s)
+                     for mine in held)
+        if own or shared:
+            whose = "these very tables" if own else "it"
+            raise TableError(f"{name}: holds generation {entry.get('generation')} of robot "
+                             f"{entry.get('robot')!r} (taken into robot "
+                             f"{incoming.tables.robot_id!r} by {entry.get('op')} from "
+                             f"{entry.get('file', '?')}), and {current.source} holds "
+                             f"{whose} already; merging would count that experience twice")
 
 
 def write_tables_file(path: str | os.PathLike[str], tables: TableSet, *,
@@ -194,11 +243,8 @@ def import_tables(path: str | os.PathLike[str], state_dir: str | os.PathLike[str
         if current is not None:
             check_signature(current.tables.signature, incoming.tables.signature,
                             os.fspath(path))
-        entry = {"op": mode, "robot": incoming.tables.robot_id,
-                 "generation": incoming.header.generation,
-                 "saved_s": incoming.header.saved_s, "at_s": time.time(),
-                 "file": os.path.basename(os.fspath(path))}
-        history = [*(current.tables.history if current else []), entry]
+        history = [*(current.tables.history if current else []),
+                   history_entry(mode, incoming, path)]
         if mode == "merge" and current is not None:
             _refuse_second_merge(current, incoming, path)
         report = None

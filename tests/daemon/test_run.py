@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from robotd.cli import main
 from robotd.persist import read_file
 
 from daemon_helpers import clean_env, running_daemon
@@ -41,6 +42,25 @@ def test_a_second_run_starts_from_the_saved_tables(tmp_path: Path) -> None:
     before = first.tables.tables["move-to-the-position"]["counters"]
     after = second.tables.tables["move-to-the-position"]["counters"]
     assert after["n_steps"] >= before["n_steps"]
+
+
+def test_the_daemons_saves_keep_where_its_tables_came_from(tmp_path: Path) -> None:
+    # A robot given tables by an import: its own saves keep the import in the history, so
+    # that merging the same file in again is still refused (it would count it twice).
+    assert run_fast(tmp_path, ticks=200).returncode == 0
+    given = tmp_path / "given.rbt"
+    assert main(["tables", "export", "--state-dir", str(tmp_path / "state"), "-o",
+                 str(given)]) == 0
+    other = tmp_path / "other"
+    assert main(["tables", "import", str(given), "--state-dir", str(other), "--mode",
+                 "replace"]) == 0
+    result = run_fast(tmp_path, "--state-dir", str(other), ticks=50)
+    assert result.returncode == 0, result.stderr
+    saved = read_file(other / "tables.rbt")
+    assert saved.header.generation == 2  # the daemon saved over the import
+    assert [entry["op"] for entry in saved.tables.history] == ["replace"]
+    assert main(["tables", "import", str(given), "--state-dir", str(other), "--mode",
+                 "merge"]) == 2
 
 
 def test_a_corrupt_tables_file_is_moved_aside_and_the_backup_used(tmp_path: Path) -> None:

@@ -102,6 +102,21 @@ def test_tables_learned_by_one_robot_do_the_task_on_another(tmp_path: Path,
     assert on_b["steps_per_pattern"] == on_a["steps_per_pattern"]
     assert [e["steps"] for e in on_b["evaluation"]] == [e["steps"] for e in on_a["evaluation"]]
 
+    # Learning on from A's tables: the result holds A's experience, and says so, so robot B
+    # (A's tables its base) cannot merge it in (it would count A's experience twice).
+    further = tmp_path / "c.rbt"
+    run = robotd("experiment", "pbig", "--config", str(small_config), "--learner", "spql",
+                 "--trials", "1", "--starts", "1", "--seed", "6", "--tables", str(learned),
+                 "--save-tables", str(further))
+    assert run.returncode == 0, run.stderr
+    from robotd.persist import read_file
+
+    history = read_file(further).tables.history
+    assert [(e["op"], e["file"]) for e in history] == [("replace", "a.rbt")]
+    merged = robotd("tables", "import", str(further), "--state-dir", str(state_b), "--mode",
+                    "merge", timeout=60)
+    assert merged.returncode == 2 and "count that experience twice" in merged.stderr
+
 
 def test_learner_and_seed_come_from_the_config_unless_given(monkeypatch, tmp_path: Path,
                                                             capsys) -> None:

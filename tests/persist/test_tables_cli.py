@@ -333,6 +333,42 @@ def test_merging_a_robots_own_tables_back_is_refused(
     assert info.value.code == 2 and "required: --mode" in capsys.readouterr().err
 
 
+def test_a_robots_own_tables_back_through_another_robot_are_refused(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    own = tmp_path / "own.rbt"
+    assert _run(capsys, "tables", "export", "--state-dir", str(robot_a), "-o", str(own))[0] == 0
+    x = tmp_path / "x"  # robot X takes A's tables, learns on (one more save), and exports
+    assert _run(capsys, "tables", "import", str(own), "--state-dir", str(x), "--mode",
+                "replace", "--config", _config(tmp_path, "robot-x"))[0] == 0
+    store = TableStore(x, robot_id="robot-x")
+    store.save(loaded(store.load()).tables)
+    store.close()
+    from_x = tmp_path / "from-x.rbt"
+    assert _run(capsys, "tables", "export", "--state-dir", str(x), "-o", str(from_x))[0] == 0
+    before = (robot_a / "tables.rbt").read_bytes()
+    code, _, err = _run(capsys, "tables", "import", str(from_x), "--state-dir", str(robot_a),
+                        "--mode", "merge", "--config", _config(tmp_path, "robot-a"))
+    assert code == 2 and "holds these very tables already" in err, err
+    assert (robot_a / "tables.rbt").read_bytes() == before
+    # B, which merged in what X was given too, cannot take X's tables either
+    b = tmp_path / "b"
+    TableStore(b).save(make_tables(7, robot_id="robot-b"))
+    assert _run(capsys, "tables", "import", str(own), "--state-dir", str(b), "--mode",
+                "merge", "--config", _config(tmp_path, "robot-b"))[0] == 0
+    code, _, err = _run(capsys, "tables", "import", str(from_x), "--state-dir", str(b),
+                        "--mode", "merge", "--config", _config(tmp_path, "robot-b"))
+    assert code == 2 and "generation 2 of robot 'robot-a'" in err and "holds it" in err, err
+    # A robot that has replaced its tables since holds its old experience no more
+    fresh = tmp_path / "fresh.rbt"
+    write_tables_file(fresh, make_tables(4, robot_id="robot-z"))
+    assert _run(capsys, "tables", "import", str(fresh), "--state-dir", str(robot_a), "--mode",
+                "replace", "--config", _config(tmp_path, "robot-a"))[0] == 0
+    code, out, err = _run(capsys, "tables", "import", str(from_x), "--state-dir",
+                          str(robot_a), "--mode", "merge", "--config",
+                          _config(tmp_path, "robot-a"))
+    assert code == 0 and "merged" in out, err
+
+
 def test_the_command_line_starts_light_and_fails_cleanly(robot_a: Path, tmp_path: Path) -> None:
     # A real process: no traceback, exit 2, and neither numpy nor OpenCV imported.
     bad = tmp_path / "bad.rbt"
