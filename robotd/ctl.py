@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from robotd.config import ControlConfig
 from robotd.errors import UsageError
@@ -68,11 +69,15 @@ def cmd_ctl(args: argparse.Namespace) -> int:
     """Send one request; print the reply (a line per field, or ``--json``)."""
     from robotd.control_client import ControlError
 
-    output = None
-    if args.cmd == "export":
-        from robotd.persist.transfer import check_tables_output
+    output: Path | str | None = None
+    if args.cmd == "export":  # where it may go is checked before asking
+        from robotd.persist.transfer import check_stdout_for_tables, check_tables_output
 
-        output = check_tables_output(args.output, force=args.force)  # before asking
+        if args.output == "-":
+            check_stdout_for_tables()
+            output = "-"
+        else:
+            output = check_tables_output(args.output, force=args.force, stdout_hint=True)
     with _client(args) as client:
         reply = client.request(_request(args))
     if not reply.get("ok"):
@@ -80,28 +85,33 @@ def cmd_ctl(args: argparse.Namespace) -> int:
     if output is not None:
         reply = _write_export(reply, output)
     reply = {k: v for k, v in reply.items() if k not in ("ok", "id", "cmd")}
+    # With -o - the tables are standard output: the report goes to stderr instead.
+    out = sys.stderr if output == "-" else sys.stdout
     if args.json:
-        print(json.dumps(reply, sort_keys=True, default=str))
+        print(json.dumps(reply, sort_keys=True, default=str), file=out)
     else:
-        _print_plain(args.cmd, reply)
+        _print_plain(args.cmd, reply, out)
     return 0
 
 
-def _write_export(reply: dict[str, Any], output: Path) -> dict[str, Any]:
+def _write_export(reply: dict[str, Any], output: Path | str) -> dict[str, Any]:
     """Check the exported file as a tables file, then write it as ``tables export`` does."""
     from robotd.errors import TableError
     from robotd.persist.format import read_header
-    from robotd.persist.transfer import publish_tables
+    from robotd.persist.transfer import publish_tables, write_tables_stdout
 
     data = reply.get("file")
     if not isinstance(data, bytes):
         raise TableError("export: the reply holds no tables file")
     header = read_header(data, "the exported tables")
-    publish_tables(data, output, output)
+    if output == "-":
+        write_tables_stdout(data)
+    else:
+        publish_tables(data, Path(output), output)
     return {"output": str(output), "bytes": len(data), "generation": header.generation}
 
 
-def _print_plain(cmd: str, reply: dict[str, Any]) -> None:
+def _print_plain(cmd: str, reply: dict[str, Any], out: TextIO) -> None:
     if cmd == "status":
         keys = [k for k in STATUS_KEYS if k in reply]
         keys += sorted(k for k in reply if k not in STATUS_KEYS)
@@ -110,10 +120,11 @@ def _print_plain(cmd: str, reply: dict[str, Any]) -> None:
             value = reply[key]
             text = json.dumps(value, sort_keys=True, default=str) if isinstance(
                 value, (dict, list)) else str(value)
-            print(f"{key:<{width}}  {text}")
+            print(f"{key:<{width}}  {text}", file=out)
         return
     if cmd == "export":
-        print(f"wrote {reply['output']} ({reply['bytes']} bytes, generation "
-              f"{reply['generation']})")
+        where = "standard output" if reply["output"] == "-" else reply["output"]
+        print(f"wrote {where} ({reply['bytes']} bytes, generation {reply['generation']})",
+              file=out)
         return
-    print(" ".join(f"{k} {v}" for k, v in sorted(reply.items())) or "ok")
+    print(" ".join(f"{k} {v}" for k, v in sorted(reply.items())) or "ok", file=out)

@@ -97,6 +97,27 @@ def test_export_writes_the_daemons_tables_and_keeps_an_existing_file(
     assert ctl(capsys, "--state-dir", str(state), "export", "-o", str(target), "--force")[0] == 0
 
 
+def test_export_to_standard_output(running, capsysbinary, tmp_path: Path,
+                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    from robotd.persist.format import decode
+
+    _daemon, state = running
+    monkeypatch.chdir(tmp_path)
+    assert main(["ctl", "--state-dir", str(state), "save"]) == 0
+    capsysbinary.readouterr()
+    deadline = time.monotonic() + 20
+    while True:  # the save runs on the writer thread: export answers once one is on disk
+        code = main(["ctl", "--state-dir", str(state), "export", "-o", "-"])
+        out, err = capsysbinary.readouterr()
+        if code == 0 or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    # the tables are standard output (as with tables export), the report goes to stderr
+    assert code == 0 and err.startswith(b"wrote standard output ("), err
+    assert decode(out, "stdout").header.generation >= 1
+    assert not (tmp_path / "-").exists()  # not a file named "-"
+
+
 def test_no_daemon_is_one_line_and_exit_2(capsys, tmp_path: Path) -> None:
     code, _, err = ctl(capsys, "--state-dir", str(tmp_path), "status")
     assert code == 2 and "endpoints.json: not there" in err

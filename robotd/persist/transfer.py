@@ -54,21 +54,35 @@ def export_tables(state_dir: str | os.PathLike[str], output: str, *,
             raise TableError(f"{output}: is in the state directory {store.state_dir}; the "
                              "daemon's files there are its own (export to another folder)")
         target = check_tables_output(output, force=force, stdout_hint=True)
+    else:
+        check_stdout_for_tables()
     loaded, data, from_backup = store.read_current()  # the very bytes that were verified
     if target is None:
-        try:
-            sys.stdout.buffer.write(data)
-            sys.stdout.buffer.flush()
-        except OSError as exc:  # a closed pipe, a full device: the copy is not whole
-            if isinstance(exc, BrokenPipeError):  # nothing more can go out there
-                from robotd.cli import detach_stdout
-
-                detach_stdout()
-            raise TableError(f"standard output: the export was not written whole: "
-                             f"{exc.strerror or exc}") from None
+        write_tables_stdout(data)
     else:
         publish_tables(data, target, output)
     return ExportResult(file=loaded, output=output, from_backup=from_backup)
+
+
+def check_stdout_for_tables() -> None:
+    """TableError if standard output is a terminal: a tables file is binary."""
+    if sys.stdout.isatty():
+        raise TableError("-o -: standard output is a terminal, and a tables file is binary; "
+                         "redirect it (> FILE, | ssh ...) or give -o FILE")
+
+
+def write_tables_stdout(data: bytes) -> None:
+    """Write a tables file's bytes to standard output; TableError if not all of them went."""
+    try:
+        sys.stdout.buffer.write(data)
+        sys.stdout.buffer.flush()
+    except OSError as exc:  # a closed pipe, a full device: the copy is not whole
+        if isinstance(exc, BrokenPipeError):  # nothing more can go out there
+            from robotd.cli import detach_stdout
+
+            detach_stdout()
+        raise TableError(f"standard output: the export was not written whole: "
+                         f"{exc.strerror or exc}") from None
 
 
 def publish_tables(data: bytes, target: Path, name: str | os.PathLike[str]) -> None:

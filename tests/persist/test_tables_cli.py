@@ -138,6 +138,15 @@ def test_export_to_standard_output(robot_a: Path,
     assert out == (robot_a / "tables.rbt").read_bytes() and err == b""
 
 
+def test_export_refuses_to_put_binary_on_a_terminal(
+        robot_a: Path, capsysbinary: pytest.CaptureFixture[bytes],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True)
+    assert main(["tables", "export", "--state-dir", str(robot_a), "-o", "-"]) == 2
+    out, err = capsysbinary.readouterr()
+    assert out == b"" and b"standard output is a terminal" in err
+
+
 def test_import_into_a_damaged_robot_warns_and_keeps_the_damaged_file(
         robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     export = tmp_path / "a.rbt"
