@@ -85,7 +85,8 @@ def _add_hal_args(parser: argparse.ArgumentParser) -> None:
 def _add_run_command(run: argparse.ArgumentParser) -> None:
     _add_config_args(run)
     _add_hal_args(run)
-    run.add_argument("--state-dir", metavar="D", help="where the learned tables live")
+    run.add_argument("--state-dir", metavar="D", type=_state_dir,
+                     help="where the learned tables live")
     run.add_argument("--ticks", type=int, metavar="N", help="stop cleanly after N ticks")
     run.add_argument("--fast", action="store_true", help="run on simulated time (no sleeping)")
     run.add_argument("--seed", type=int, metavar="S", help="seed of every random choice")
@@ -119,6 +120,13 @@ def _add_record_command(record: argparse.ArgumentParser) -> None:
     record.set_defaults(handler=_handler("robotd.watch:cmd_record"))
 
 
+def _state_dir(value: str) -> str:
+    """A ``--state-dir``: not empty (an unset shell variable must not mean "here")."""
+    if not value:
+        raise argparse.ArgumentTypeError("must not be empty (a state directory's path)")
+    return value
+
+
 def _add_ctl_options(parser: argparse.ArgumentParser, *, defaults: bool) -> None:
     """``robotd ctl``'s options, given before the request or after it (``status --json``).
 
@@ -131,7 +139,7 @@ def _add_ctl_options(parser: argparse.ArgumentParser, *, defaults: bool) -> None
     parser.add_argument("--endpoint", metavar="E", default=default(None),
                         help="the control endpoint (default: --state-dir's running daemon, "
                              "else tcp://127.0.0.1:5556)")
-    parser.add_argument("--state-dir", metavar="D", default=default(None),
+    parser.add_argument("--state-dir", metavar="D", type=_state_dir, default=default(None),
                         help="ask the daemon running on this state directory (its "
                              "endpoints.json)")
     parser.add_argument("--server-key", metavar="FILE", default=default(None),
@@ -192,7 +200,8 @@ def _add_plan_command(plan: argparse.ArgumentParser) -> None:
                                    parser_class=_Parser)
     show = plan_sub.add_parser("show", help="print the plan as text or Graphviz dot")
     _add_config_args(show)
-    show.add_argument("--state-dir", metavar="D", help="show the learned plan of this robot")
+    show.add_argument("--state-dir", metavar="D", type=_state_dir,
+                      help="show the learned plan of this robot")
     show.add_argument("--tables", metavar="FILE", help="show the plan in a tables file")
     show.add_argument("--dot", action="store_true", help="Graphviz dot instead of text")
     show.set_defaults(handler=_handler("robotd.asm.plan_cli:cmd_plan_show"))
@@ -206,14 +215,14 @@ def _add_tables_command(tables: argparse.ArgumentParser) -> None:
     inspect.add_argument("--json", action="store_true")
     inspect.set_defaults(handler=_handler("robotd.persist.cli:cmd_inspect"))
     export = tables_sub.add_parser("export", help="a consistent copy of a robot's tables")
-    export.add_argument("--state-dir", metavar="D", required=True)
+    export.add_argument("--state-dir", metavar="D", type=_state_dir, required=True)
     export.add_argument("-o", "--output", metavar="FILE", required=True,
                         help="where the copy goes (- for standard output)")
     export.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     export.set_defaults(handler=_handler("robotd.persist.cli:cmd_export"))
     imp = tables_sub.add_parser("import", help="load another robot's tables")
     imp.add_argument("file", metavar="FILE")
-    imp.add_argument("--state-dir", metavar="D", required=True)
+    imp.add_argument("--state-dir", metavar="D", type=_state_dir, required=True)
     imp.add_argument("--robot-id", metavar="ID",
                      help="whose tables D holds (default: the config's [robot] id, else "
                           "the robot of D's tables)")

@@ -711,26 +711,30 @@ def config_for_run(args: argparse.Namespace) -> Config:
 
 
 def command_line_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
-    """The config keys ``robotd run``'s options set, by section."""
+    """The config keys ``robotd run``'s options set, by section.
+
+    An option given empty (``--state-dir ""``: an unset shell variable) is passed on as it
+    is, so that the config's check refuses it, rather than leaving the default in its place.
+    """
     overrides: dict[str, dict[str, Any]] = {}
-    if args.hal:
+    if args.hal is not None:
         # Another robot: its own camera too, unless --camera names one.
         overrides.setdefault("hal", {}).update(url=args.hal, camera_url="")
-    if args.camera:
+    if args.camera is not None:
         overrides.setdefault("hal", {})["camera_url"] = args.camera
-    if args.state_dir:
+    if args.state_dir is not None:
         overrides.setdefault("persist", {})["state_dir"] = args.state_dir
     if args.seed is not None:
         overrides.setdefault("run", {})["seed"] = args.seed
-    if args.mode:
+    if args.mode is not None:
         overrides.setdefault("run", {})["mode"] = args.mode
-    if args.telemetry:
+    if args.telemetry is not None:
         overrides.setdefault("telemetry", {})["endpoint"] = args.telemetry
-    if args.control:
+    if args.control is not None:
         overrides.setdefault("control", {})["endpoint"] = args.control
-    if args.robot_id:
+    if args.robot_id is not None:
         overrides.setdefault("robot", {})["id"] = args.robot_id
-    if args.log_level:
+    if args.log_level is not None:
         overrides.setdefault("log", {})["level"] = args.log_level
     return overrides
 

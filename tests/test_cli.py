@@ -32,6 +32,27 @@ def test_usage_errors_exit_2_with_one_line(capsys: pytest.CaptureFixture[str]) -
 
 
 @pytest.mark.parametrize("command", [
+    ["run"], ["ctl", "status"], ["plan", "show"], ["tables", "export", "-o", "f"],
+    ["tables", "import", "f", "--mode", "merge"],
+])
+def test_an_empty_state_dir_is_refused_not_taken_for_a_default(
+        command: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    # `--state-dir "$UNSET"`: not the config's default folder, nor the current one
+    with pytest.raises(SystemExit) as info:
+        main([*command, "--state-dir", ""])
+    assert info.value.code == 2
+    assert "--state-dir: must not be empty" in capsys.readouterr().err
+
+
+def test_other_empty_run_options_are_refused_by_the_config(
+        tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    for option, key in (("--hal", "[hal] url"), ("--telemetry", "[telemetry] endpoint"),
+                        ("--control", "[control] endpoint")):
+        code = main(["run", "--fast", "--ticks", "1", "--state-dir", str(tmp_path), option, ""])
+        assert code == 2 and f"{key} = '': must" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", [
     ["run"], ["watch"], ["record", "f"], ["replay", "f"], ["hal", "check"], ["plan", "show"],
     ["tables", "inspect", "f"], ["tables", "export", "--state-dir", "d", "-o", "f"],
     ["tables", "import", "f", "--state-dir", "d", "--mode", "merge"], ["tables", "diff", "a", "b"],
