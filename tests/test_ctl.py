@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -121,6 +123,13 @@ def test_export_to_standard_output(running, capsysbinary, tmp_path: Path,
 def test_no_daemon_is_one_line_and_exit_2(capsys, tmp_path: Path) -> None:
     code, _, err = ctl(capsys, "--state-dir", str(tmp_path), "status")
     assert code == 2 and "endpoints.json: not there" in err
+    # left by a daemon that was killed: its pid has ended (a child reaped here stands in)
+    ended = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                           capture_output=True, text=True, check=True)
+    (tmp_path / "endpoints.json").write_text(json.dumps(
+        {"pid": int(ended.stdout), "control": "tcp://127.0.0.1:9", "telemetry": "x"}))
+    code, _, err = ctl(capsys, "--state-dir", str(tmp_path), "--timeout", "30", "status")
+    assert code == 2 and f"names pid {int(ended.stdout)}, which has ended" in err
     code, _, err = ctl(capsys, "--endpoint", "tcp://127.0.0.1:9", "--timeout", "0.3", "status")
     assert code == 2 and "no reply from tcp://127.0.0.1:9 within 0.3 s" in err
     assert "Traceback" not in err
