@@ -16,7 +16,7 @@ import time
 from collections.abc import Mapping
 from typing import Any, cast
 
-from robotd.config import is_robot_id, load_config
+from robotd.config import Config, is_robot_id, load_config
 from robotd.errors import UsageError
 from robotd.persist.diff import diff_tables
 from robotd.persist.format import read_file
@@ -111,6 +111,16 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def robot_signature(config: Config) -> dict[str, Any]:
+    """The state and action spaces a robot with ``config`` learns in (its tables' signature).
+
+    Lazily: the robot's ASM needs numpy, which the other tables commands never load.
+    """
+    from robotd.asm.brain import AsmBrain
+
+    return AsmBrain(config).signature()
+
+
 def cmd_import(args: argparse.Namespace) -> int:
     """Replace this robot's tables by a file's, or merge the file's into them."""
     config = load_config(args.config)
@@ -126,8 +136,11 @@ def cmd_import(args: argparse.Namespace) -> int:
             # the rule of [robot] id: a daemon would refuse this id as its own
             raise UsageError(f"--robot-id {robot_id!r}: must be at most 64 printable "
                              "characters")
+        # The robot's own config, given: the file must fit it (the daemon would refuse it at
+        # its start).  Only then: the default config on a laptop is not the robot's.
+        expected = robot_signature(config) if args.config is not None else None
         result = import_tables(args.file, args.state_dir, cast(ImportMode, args.mode),
-                               robot_id)
+                               robot_id, expected_signature=expected)
     finally:
         store_log.disabled = quiet
     for kind, detail in result.events:

@@ -13,6 +13,7 @@ import os
 import stat
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal
 
@@ -238,13 +239,17 @@ class ImportResult:
 
 
 def import_tables(path: str | os.PathLike[str], state_dir: str | os.PathLike[str],
-                  mode: ImportMode, robot_id: str | None) -> ImportResult:
+                  mode: ImportMode, robot_id: str | None, *,
+                  expected_signature: Mapping[str, Any] | None = None) -> ImportResult:
     """Take the tables in ``path`` into ``state_dir`` (see the module doc).
 
     ``robot_id`` is the robot the state directory belongs to (None: the robot of the tables
     already there, else ``""``, which the daemon's first save fills in with its own); the
     file's own robot is kept in the history.  Refused while a daemon holds the state
-    directory: its next save would silently overwrite what was imported.
+    directory: its next save would silently overwrite what was imported.  With
+    ``expected_signature`` (the robot's, from its config) a file learned in other spaces than
+    the robot's is refused also where D holds no tables yet, before anything changes (the
+    daemon would refuse it at its start).
     """
     incoming = read_file(path)
     with TableStore(state_dir) as store:
@@ -257,6 +262,8 @@ def import_tables(path: str | os.PathLike[str], state_dir: str | os.PathLike[str
         if current is not None:
             check_signature(current.tables.signature, incoming.tables.signature,
                             os.fspath(path))
+        elif expected_signature is not None:  # nothing in D to compare with: the robot's
+            check_signature(expected_signature, incoming.tables.signature, os.fspath(path))
         history = [*(current.tables.history if current else []),
                    history_entry(mode, incoming, path)]
         if mode == "merge" and current is not None:

@@ -16,6 +16,13 @@ from robotd.persist import TableSet, TableStore, encode, read_file, write_tables
 from .tables_helpers import SIGNATURE, loaded, make_tables, plain, rewrite_header
 
 
+@pytest.fixture(autouse=True)
+def robot_spaces(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The robots of these tests learn in the helpers' spaces (SIGNATURE), whatever their
+    # config: an import given --config checks the file against them.
+    monkeypatch.setattr("robotd.persist.cli.robot_signature", lambda config: SIGNATURE)
+
+
 @pytest.fixture
 def robot_a(tmp_path: Path) -> Path:
     store = TableStore(tmp_path / "a")
@@ -457,3 +464,17 @@ def test_a_merge_that_cannot_be_made_names_the_file(
                         "--mode", "merge", "--config", _config(tmp_path))
     assert code == 2 and f"{other}: " in err and "cannot merge: kind is" in err
     assert (robot_a / "tables.rbt").read_bytes() == before
+
+
+def test_an_import_into_an_empty_robot_must_fit_its_config(
+        robot_a: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.undo()  # the robot's own spaces, from its config: not the helpers'
+    empty = tmp_path / "empty"
+    code, _, err = _run(capsys, "tables", "import", str(robot_a / "tables.rbt"), "--state-dir",
+                        str(empty), "--mode", "replace", "--config", _config(tmp_path))
+    assert code == 2 and "learned in other state/action spaces than this robot's" in err
+    assert not (empty / "tables.rbt").exists()  # nothing imported: the daemon would refuse
+    # without --config there is no robot to compare with (the daemon checks at its start)
+    assert _run(capsys, "tables", "import", str(robot_a / "tables.rbt"), "--state-dir",
+                str(empty), "--mode", "replace")[0] == 0
