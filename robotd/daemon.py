@@ -107,6 +107,10 @@ class Daemon:
         # Where the loaded tables came from (imports, merges): every save carries it on, or
         # the next import could not see that a file is merged in already.
         self._tables_history: list[dict[str, Any]] = []
+        # Learners and DBM trees the tables hold and this robot does not use (a newer
+        # robotd's, another config's): carried on as they are, not dropped at the next save.
+        self._foreign_tables: dict[str, Any] = {}
+        self._foreign_plan: dict[str, Any] = {}
         self.hal: Hal | None = None
         self.brain: AsmBrain | None = None
         self.pipeline: Pipeline | None = None
@@ -175,11 +179,23 @@ class Daemon:
             self.brain.load_state_dict({"tables": dict(tables.tables),
                                         "plan": dict(tables.plan)})
             self._tables_history = list(tables.history)
+            self._keep_foreign(tables.tables, tables.plan)
             log.info("loaded the tables of %s from %s", tables.robot_id or "?", loaded.path)
         elif loaded.events:  # there were files, and none was intact (each was moved aside)
             log.warning("no intact tables in %s: starting with fresh tables (the damaged "
                         "files are kept aside)", self.store.state_dir)
         self._saved_changes = self.brain.changes()
+
+    def _keep_foreign(self, tables: Mapping[str, Any], plan: Mapping[str, Any]) -> None:
+        assert self.brain is not None
+        learners = {*self.brain.learned_patterns(), "plan"}
+        sbms = {sbm.name for sbm in self.brain.plan.sbms}
+        self._foreign_tables = {k: v for k, v in tables.items() if k not in learners}
+        self._foreign_plan = {k: v for k, v in plan.items() if k not in sbms}
+        unused = [*self._foreign_tables, *(f"the DBM tree of SBM {k}" for k in self._foreign_plan)]
+        if unused:
+            log.warning("the tables hold what this robot does not use (%s): kept as they are, "
+                        "in every save", ", ".join(sorted(unused)))
 
     def _write_endpoints(self, state_dir: Path) -> None:
         # Where this run's sockets really are (an endpoint may ask for an ephemeral port).
@@ -421,7 +437,8 @@ class Daemon:
 
         assert self.brain is not None
         state = self.brain.state_dict()
-        return TableSet(tables=state["tables"], plan=state["plan"],
+        return TableSet(tables={**self._foreign_tables, **state["tables"]},
+                        plan={**self._foreign_plan, **state["plan"]},
                         signature=self.brain.signature(), robot_id=self.robot_id,
                         history=self._tables_history)
 

@@ -344,11 +344,20 @@ def _check_contents(meta: Any, body: Any, source: str) -> None:
         if type(state) is not dict:
             raise CorruptTableError(f"{where}: not exactly a map")
         _check_plain({k: v for k, v in state.items() if k not in ("q", "ltm")}, where)
-    check_plan(plan, f"{source}: plan")
+    signature = meta["signature"]
+    check_plan(plan, f"{source}: plan", patterns=_names(signature.get("patterns")),
+               filters=_names(signature.get("filters")))
     _check_plain(plan, f"{source}: plan")
     _check_plain(meta, f"{source}: meta")
     _check_plain({k: v for k, v in body.items() if k not in ("tables", "plan")},
                  f"{source}: body")
+
+
+def _names(value: Any) -> frozenset[str] | None:
+    """A signature's list of names, or None where it has none (an older or a test one)."""
+    if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        return frozenset(value)
+    return None
 
 
 def _check_plain(value: Any, where: str) -> None:

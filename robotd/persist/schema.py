@@ -18,7 +18,7 @@ write a file it would then refuse to load.
 from __future__ import annotations
 
 import math
-from collections.abc import Hashable, Iterator, Mapping
+from collections.abc import Collection, Hashable, Iterator, Mapping
 from typing import Any, cast
 
 from robotd.persist.errors import CorruptTableError
@@ -192,8 +192,14 @@ def node_key(node: Mapping[str, Any], where: str) -> tuple[Hashable, Hashable]:
     return _state(node.get("pf"), where), _state(node.get("action_pattern"), where)
 
 
-def check_plan(plan: Any, where: str) -> None:
-    """Raise :class:`CorruptTableError` if the DBM trees are malformed."""
+def check_plan(plan: Any, where: str, *, patterns: Collection[str] | None = None,
+               filters: Collection[str] | None = None) -> None:
+    """Raise :class:`CorruptTableError` if the DBM trees are malformed.
+
+    ``patterns`` and ``filters`` (from the tables' own signature, where it names them) are
+    the names a node may fire and be released by: a node naming another was not written by
+    the robot the signature describes, and would fire nothing (or fail every tick) there.
+    """
     if not isinstance(plan, Mapping):
         raise CorruptTableError(f"{where}: the plan must be a map of SBM name to DBM nodes")
     # Iterative: a plan's depth is small, but a damaged file's need not be.
@@ -207,10 +213,16 @@ def check_plan(plan: Any, where: str) -> None:
             here = f"{at}[{i}]"
             if not isinstance(node, Mapping):
                 raise CorruptTableError(f"{here}: a DBM node must be a map")
-            for name in ("pf", "action_pattern"):  # what the plan fires, and on what
+            for name, known in (("pf", filters), ("action_pattern", patterns)):
+                # what the plan fires, and on what
                 if not isinstance(node.get(name), str):
                     raise CorruptTableError(f"{here}.{name}: must be a name, not "
                                             f"{describe(node.get(name))}")
+                if known is not None and node[name] not in known:
+                    what = "perception filter" if name == "pf" else "action pattern"
+                    raise CorruptTableError(f"{here}.{name}: {node[name]!r} is no {what} of "
+                                            "the robot these tables are for (their "
+                                            "signature)")
             if not isinstance(node.get("designed", False), bool):
                 raise CorruptTableError(f"{here}.designed: must be true or false")
             key = node_key(node, here)

@@ -63,6 +63,28 @@ def test_the_daemons_saves_keep_where_its_tables_came_from(tmp_path: Path) -> No
                  "merge"]) == 2
 
 
+def test_learners_the_robot_does_not_use_are_carried_on_not_dropped(tmp_path: Path) -> None:
+    # A newer robotd's learner, or an SBM of another config: the daemon's saves keep them.
+    from robotd.persist import TableSet, write_tables_file
+
+    assert run_fast(tmp_path, ticks=100).returncode == 0
+    own = read_file(tmp_path / "state" / "tables.rbt").tables
+    foreign = {**own.tables["turn"], "note": "a newer robotd's"}
+    given = tmp_path / "given.rbt"
+    write_tables_file(given, TableSet(tables={**own.tables, "nosuch": foreign},
+                                      plan={**own.plan, "dancing": []},
+                                      signature=own.signature, robot_id="r0"))
+    other = tmp_path / "other"
+    assert main(["tables", "import", str(given), "--state-dir", str(other), "--mode",
+                 "replace"]) == 0
+    result = run_fast(tmp_path, "--state-dir", str(other), ticks=100)
+    assert result.returncode == 0, result.stderr
+    assert "nosuch" in result.stderr and "kept as they are" in result.stderr
+    saved = read_file(other / "tables.rbt")
+    assert saved.header.generation == 2  # the daemon saved over the import
+    assert saved.tables.tables["nosuch"] == foreign and saved.tables.plan["dancing"] == []
+
+
 def test_a_corrupt_tables_file_is_moved_aside_and_the_backup_used(tmp_path: Path) -> None:
     assert run_fast(tmp_path, ticks=300).returncode == 0
     assert run_fast(tmp_path, ticks=300).returncode == 0  # now there is a .prev

@@ -26,7 +26,8 @@ def tables_for(generation: int) -> TableSet:
     learner = make_learner(generation % 97, n_states=8, n_edges=20)
     learner["generation"] = generation
     return TableSet(tables={"approach": learner, "push": {**learner, "n_updates": generation}},
-                    plan={"pbig": [{"pf": "seen", "action_pattern": f"p{generation}",
+                    plan={"pbig": [{"pf": f"seen-{generation}",
+                                    "action_pattern": SIGNATURE["patterns"][generation % 3],
                                     "reliability": 0.5, "count": generation, "children": []}]},
                     signature=SIGNATURE, robot_id=f"gen-{generation}")
 

@@ -239,7 +239,7 @@ GOOD_META = {"robot": "r", "signature": SIGNATURE, "learners": {}, "history": []
      "appears twice"),
     (GOOD_META, {"tables": {"a": {"ltm": [[1, -1, 2, 0.5, 1]]}}, "plan": {}},
      "out of range"),
-    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": "f", "action_pattern": "p",
+    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": "f", "action_pattern": "push",
                                                 "count": -1}]}},
      "count"),
     # what the learners and the plan would refuse: a file with it could not be loaded
@@ -251,9 +251,17 @@ GOOD_META = {"robot": "r", "signature": SIGNATURE, "learners": {}, "history": []
      r"reliability 5.0 is not a number in \[0, 1\]"),
     (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": "f"}]}},
      r"plan.s\[0\].action_pattern: must be a name"),
-    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": 1, "action_pattern": "p"}]}},
+    # a node firing a pattern its robot does not have (the signature lists them)
+    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": "f", "action_pattern": "push",
+                                                "children": [{"pf": "g",
+                                                              "action_pattern": "fly"}]}]}},
+     r"plan.s\[0\].children\[0\].action_pattern: 'fly' is no action pattern"),
+    ({**GOOD_META, "signature": {**SIGNATURE, "filters": ["f"]}},
+     {"tables": {}, "plan": {"s": [{"pf": "x", "action_pattern": "push"}]}},
+     r"plan.s\[0\].pf: 'x' is no perception filter"),
+    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": 1, "action_pattern": "push"}]}},
      r"plan.s\[0\].pf: must be a name"),
-    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": "f", "action_pattern": "p",
+    (GOOD_META, {"tables": {}, "plan": {"s": [{"pf": "f", "action_pattern": "push",
                                                 "designed": 1}]}},
      "designed: must be true or false"),
     (GOOD_META, {"tables": {}, "plan": {}, "x": msgpack.ExtType(5, b"ab")},
@@ -292,7 +300,7 @@ def test_deep_nesting_is_refused_without_recursion_errors(where: str) -> None:
     elif where == "state":
         body["tables"] = {"a": {"q": [[deep, [0.5], [1]]]}}
     else:
-        body["plan"] = {"s": [{"pf": "f", "action_pattern": "p", "extra": deep}]}
+        body["plan"] = {"s": [{"pf": "f", "action_pattern": "push", "extra": deep}]}
     with pytest.raises(CorruptTableError, match="nested deeper than"):
         decode(_frame(meta, body), "t.rbt")
 
