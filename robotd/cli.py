@@ -101,6 +101,9 @@ def _add_run_command(run: argparse.ArgumentParser) -> None:
 def _add_watch_command(watch: argparse.ArgumentParser) -> None:
     watch.add_argument("endpoints", nargs="*", metavar="ENDPOINT", default=[],
                        help="telemetry endpoints (default tcp://127.0.0.1:5555)")
+    watch.add_argument("--state-dir", action="append", metavar="D", type=_state_dir,
+                       help="also the daemon running on this state directory (its "
+                            "endpoints.json; repeatable)")
     watch.add_argument("--topic", action="append", metavar="T",
                        help="only this topic (repeatable)")
     watch.add_argument("--json", action="store_true", help="one JSON object per message")
@@ -114,6 +117,9 @@ def _add_record_command(record: argparse.ArgumentParser) -> None:
     record.add_argument("file", metavar="FILE")
     record.add_argument("endpoints", nargs="*", metavar="ENDPOINT", default=[],
                         help="telemetry endpoints (default tcp://127.0.0.1:5555)")
+    record.add_argument("--state-dir", action="append", metavar="D", type=_state_dir,
+                        help="also the daemon running on this state directory (its "
+                             "endpoints.json; repeatable)")
     record.add_argument("--count", type=int, metavar="N", help="stop after N messages")
     record.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     record.add_argument("--force", action="store_true", help="overwrite FILE if it exists")

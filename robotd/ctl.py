@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 from typing import Any, TextIO
 
 from robotd.config import ControlConfig
+from robotd.endpoints_file import endpoint_of
 from robotd.errors import UsageError
 
 STATUS_KEYS = ("robot", "version", "mode", "paused", "tick", "rate_hz", "episode")
@@ -28,37 +28,8 @@ def control_endpoint(endpoint: str | None, state_dir: str | None) -> str:
     if endpoint:
         return endpoint
     if state_dir:
-        path = Path(state_dir) / "endpoints.json"
-        try:
-            info = json.loads(path.read_text())
-            found, pid = info.get("control"), info.get("pid")
-        except FileNotFoundError:
-            raise UsageError(f"{path}: not there; is a daemon running on {state_dir}? "
-                             "(or give --endpoint)") from None
-        except (OSError, ValueError, AttributeError) as exc:
-            raise UsageError(f"{path}: unreadable ({exc}); give --endpoint") from None
-        if not isinstance(found, str) or not found:
-            raise UsageError(f"{path}: names no control endpoint; give --endpoint")
-        if isinstance(pid, int) and not isinstance(pid, bool) and not _running(pid):
-            # A daemon killed (SIGKILL, a power cut) had no chance to remove the file.
-            raise UsageError(f"no daemon is running on {state_dir}: {path} names pid {pid}, "
-                             "which has ended (the file is left from a daemon that was "
-                             "killed)")
-        return found
+        return endpoint_of(state_dir, "control")
     return ControlConfig().endpoint
-
-
-def _running(pid: int) -> bool:
-    """Whether process ``pid`` exists (on this machine, as endpoints.json's are)."""
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except OSError:
-        return True  # it exists, another user's (EPERM)
-    return True
 
 
 def _request(args: argparse.Namespace) -> dict[str, Any]:

@@ -180,7 +180,9 @@ class Daemon:
                                         "plan": dict(tables.plan)})
             self._tables_history = list(tables.history)
             self._keep_foreign(tables.tables, tables.plan)
-            log.info("loaded the tables of %s from %s", tables.robot_id or "?", loaded.path)
+            whose = (f"robot {tables.robot_id}" if tables.robot_id
+                     else f"no robot yet (this one, {self.robot_id}, from its first save)")
+            log.info("loaded the tables of %s from %s", whose, loaded.path)
         elif loaded.events:  # there were files, and none was intact (each was moved aside)
             log.warning("no intact tables in %s: starting with fresh tables (the damaged "
                         "files are kept aside)", self.store.state_dir)

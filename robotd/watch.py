@@ -126,9 +126,17 @@ def _write(out: TextIO, text: str) -> None:
 # --- watch ----------------------------------------------------------------------------------
 
 
+def _endpoints(args: argparse.Namespace) -> list[str]:
+    """The endpoints given, and those of the daemons running on the ``--state-dir`` given."""
+    from robotd.endpoints_file import endpoint_of
+
+    found = [endpoint_of(d, "telemetry") for d in args.state_dir or ()]
+    return [*args.endpoints, *found] or [DEFAULT_ENDPOINT]
+
+
 def cmd_watch(args: argparse.Namespace) -> int:
-    """``robotd watch [ENDPOINT ...] [--topic T] [--json] [--count N] [--timeout S]``."""
-    endpoints = list(args.endpoints) or [DEFAULT_ENDPOINT]
+    """``robotd watch``: print what the daemons publish (docs/telemetry.md)."""
+    endpoints = _endpoints(args)
     topics = _topics(args.topic)
     if args.count is not None and args.count < 1:
         raise UsageError(f"--count must be at least 1, got {args.count}")
@@ -183,8 +191,8 @@ def _raise_stop(signum: int, frame: FrameType | None) -> None:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    """``robotd record FILE [ENDPOINT ...] [--count N] [--duration S] [--force]``."""
-    endpoints = list(args.endpoints) or [DEFAULT_ENDPOINT]
+    """``robotd record FILE``: keep what the daemons publish (docs/telemetry.md)."""
+    endpoints = _endpoints(args)
     if args.count is not None and args.count < 1:
         raise UsageError(f"--count must be at least 1, got {args.count}")
     _positive(args.duration, "--duration")

@@ -105,6 +105,20 @@ def test_watch_shows_a_fleet_through_one_socket(two_robots, clock):
     assert {json.loads(line)["msg"]["robot"] for line in out.splitlines()} == {"r1", "r2"}
 
 
+def test_watch_finds_a_daemon_by_its_state_dir(two_robots, clock, tmp_path):
+    # endpoints.json as a daemon writes it (with this process standing in as its pid)
+    first, second = two_robots
+    state = tmp_path / "state"
+    state.mkdir()
+    (state / "endpoints.json").write_text(json.dumps(
+        {"pid": os.getpid(), "telemetry": second.endpoint, "control": "x", "robot": "r2"}))
+    proc = robotd("watch", first.endpoint, "--state-dir", str(state), "--json", "--count",
+                  "40", "--timeout", "10")
+    code, out, err = publish_until_done(proc, [first, second], clock)
+    assert code == 0, err
+    assert {json.loads(line)["msg"]["robot"] for line in out.splitlines()} == {"r1", "r2"}
+
+
 def test_watch_topic_filter_and_plain_lines(publisher, clock):
     proc = robotd("watch", publisher.endpoint, "--topic", "event", "--topic", "asm",
                   "--count", "6", "--timeout", "10")
