@@ -185,6 +185,7 @@ def test_publish_event_routes_through_the_queue_and_checks_its_fields(publisher)
 
 def test_a_subscriber_that_never_reads_does_not_slow_publish(clock, zctx):
     fields = example_fields("perception")  # ~0.7 kB: the queues fill within the run
+    sent = 6000  # messages
 
     def publish_times(stalled: bool) -> tuple[list[float], int]:
         publisher = make_publisher(clock, rates_hz={"perception": 1000.0}, send_hwm=50)
@@ -198,7 +199,7 @@ def test_a_subscriber_that_never_reads_does_not_slow_publish(clock, zctx):
             sub.connect(publisher.endpoint)
             time.sleep(0.2)  # connected and subscribed; from now on it never reads
         times = []
-        for _ in range(3000):
+        for _ in range(sent):
             clock.advance(0.001)
             start = time.perf_counter()
             publisher.publish("perception", fields)
@@ -211,8 +212,10 @@ def test_a_subscriber_that_never_reads_does_not_slow_publish(clock, zctx):
 
     alone, _ = publish_times(stalled=False)
     stalled, queued = publish_times(stalled=True)
-    # the subscriber really stalled: most of the 3000 messages were dropped, not queued
-    assert queued < 1500
+    # The subscriber really stalled: most of the messages were dropped (a PUB drops past its
+    # HWM, silently), not queued.  What is queued is mostly the kernel's loopback buffers:
+    # 1.6 MB of them held 2310 messages on one machine, so 4 MB of messages are sent.
+    assert queued < sent // 2
     assert statistics.median(stalled) < 3 * statistics.median(alone) + 50e-6
     assert sorted(stalled)[-30] < 0.005  # 99th percentile: never a blocked send
 
