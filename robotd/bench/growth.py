@@ -63,8 +63,13 @@ def deep_size(*roots: object) -> int:
     return total
 
 
-def _sample(daemon: Any, started: float) -> dict[str, Any]:
-    """One sample of the child's memory and tables."""
+def _sample(daemon: Any, started: float, *, sizes: bool = True) -> dict[str, Any]:
+    """One sample of the child's memory and tables (their bytes only with ``sizes``).
+
+    Measuring the tables' bytes walks every object and builds a snapshot, in the daemon's
+    own heap: done at every sample it left some of that resident (+0.3 MB over 100k ticks),
+    so it is done where the growth is read, at the baseline and at the end.
+    """
     memory = parse_status(Path("/proc/self/status").read_text())
     brain = daemon.brain
     learners = {name: pattern.learner for name, pattern in brain.learned_patterns().items()}
@@ -72,8 +77,8 @@ def _sample(daemon: Any, started: float) -> dict[str, Any]:
     return {
         # The live tables' Python objects, and one plain-data snapshot of them as a save
         # takes (alive while the writer encodes it).
-        "tables_kb": deep_size(*learners.values()) // 1024,
-        "snapshot_kb": deep_size(brain.state_dict()) // 1024,
+        "tables_kb": deep_size(*learners.values()) // 1024 if sizes else None,
+        "snapshot_kb": deep_size(brain.state_dict()) // 1024 if sizes else None,
         "tick": daemon.tick_count,
         "sim_s": round(daemon.clock.monotonic(), 1),
         "wall_s": round(time.perf_counter() - started, 2),
@@ -90,7 +95,7 @@ def _sample(daemon: Any, started: float) -> dict[str, Any]:
     }
 
 
-def child(ticks: int, every: int, state_dir: Path) -> None:
+def child(ticks: int, every: int, state_dir: Path, baseline: int = 0) -> None:
     """Run the daemon and print one JSON line per sample (the child's side)."""
     from robotd.bench.rig import SilentNotifier, bench_config
     from robotd.clock import SimClock
@@ -103,10 +108,15 @@ def child(ticks: int, every: int, state_dir: Path) -> None:
         daemon.setup()
         print(json.dumps({"setup": _sample(daemon, started),
                           "max_ltm_edges": config.learn.max_ltm_edges}), flush=True)
+        sized_baseline = False
         while daemon.tick_count < ticks:
             daemon.max_ticks = min(ticks, daemon.tick_count + every)
             daemon.run()  # Daemon.run's own loop on simulated time, as ``--fast``
-            print(json.dumps(_sample(daemon, started)), flush=True)
+            # the tables' bytes where the growth is read: the baseline and the end
+            sizes = daemon.tick_count >= ticks or (
+                not sized_baseline and daemon.tick_count >= baseline)
+            sized_baseline = sized_baseline or (sizes and daemon.tick_count >= baseline)
+            print(json.dumps(_sample(daemon, started, sizes=sizes)), flush=True)
     finally:
         daemon.close()
 
@@ -119,7 +129,8 @@ def measure(ticks: int, every: int, baseline: int, *,
     warm_bytecode()  # no measured start compiles robotd from source
     with tempfile.TemporaryDirectory(prefix="robotd-bench-growth-") as folder:
         argv = [sys.executable, "-m", "robotd.bench.growth", "--child", "--ticks", str(ticks),
-                "--every", str(every), "--state-dir", str(Path(folder) / "state")]
+                "--every", str(every), "--baseline", str(baseline),
+                "--state-dir", str(Path(folder) / "state")]
         log_path = Path(folder) / "child.log"
         with open(log_path, "w") as log:
             process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=log, text=True,
@@ -197,6 +208,10 @@ def _result(head: dict[str, Any], samples: list[dict[str, Any]], *, baseline: in
     return result
 
 
+def _kb(value: int | None) -> str:
+    return "-" if value is None else str(value)
+
+
 def _ticks(n: int) -> str:
     return f"{n // 1000}k" if n >= 1000 and n % 1000 == 0 else str(n)
 
@@ -216,7 +231,7 @@ def format_table(result: dict[str, Any]) -> str:
              f"{'blocks':>10}"]
     lines.extend(f"  {s['tick']:>8}{s['rss_kb'] / 1024:9.1f}{s['hwm_kb'] / 1024:9.1f}"
                  f"{sum(s['q_states'].values()):>10}{sum(s['ltm_edges'].values()):>11}"
-                 f"{s['tables_kb']:>11}{s['snapshot_kb']:>9}"
+                 f"{_kb(s['tables_kb']):>11}{_kb(s['snapshot_kb']):>9}"
                  f"{s['dbms']:>6}{s['episodes']:>10}{s['gc_objects']:>12}"
                  f"{s['allocated_blocks']:>10}"
                  for s in [result["after_setup"], *result["samples"]])
@@ -242,13 +257,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--ticks", type=int, default=FULL["ticks"])
     parser.add_argument("--every", type=int, default=FULL["every"])
+    parser.add_argument("--baseline", type=int, default=FULL["baseline"])
     parser.add_argument("--state-dir", type=Path)
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)
     if args.child:
         if args.state_dir is None:
             parser.error("--child needs --state-dir")
-        child(args.ticks, args.every, args.state_dir)
+        child(args.ticks, args.every, args.state_dir, args.baseline)
         return 0
     print(format_table(run(args.quick)))
     return 0

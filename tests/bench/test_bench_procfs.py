@@ -90,6 +90,8 @@ def test_growth_child_samples_memory_and_tables() -> None:
         "RSS growth 200..400 ticks", "RSS growth beyond the tables' own",
         "largest LTM / max_ltm_edges"]
     assert last["tables_kb"] > 0 and last["snapshot_kb"] > 0
+    # the tables' bytes only where the growth is read (measuring them disturbs the heap)
+    assert [s["tables_kb"] is not None for s in result["samples"]] == [False, True, False, True]
     assert result["unexplained_growth_kb"] == (result["rss_growth_kb"]
                                                - result["tables_growth_kb"]
                                                - result["snapshot_growth_kb"])
