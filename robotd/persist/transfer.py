@@ -187,9 +187,9 @@ def _refuse_second_merge(current: TableFile, incoming: TableFile,
                              f"{current.source}; merging it again would count its "
                              "experience twice")
     # What FILE holds by way of imports: D's own experience (it went to another robot and
-    # comes back), or a file D holds too.  D's own experience since its tables began (a
-    # replace import starts them anew; the store keeps created_s across it).
-    # A file is D's when its lineage (``created_s``, in entries since it was recorded) is
+    # comes back), or a file D holds too.  D's own experience is what it saved since its
+    # tables began (a replace import starts them anew; the store keeps created_s across it);
+    # a file is D's when its lineage (``created_s``, in entries since it was recorded) is
     # D's, else when its robot is D's.
     robot = current.tables.robot_id
     replaced = [e for e in current.tables.history if e.get("op") == "replace"]
@@ -201,8 +201,8 @@ def _refuse_second_merge(current: TableFile, incoming: TableFile,
                 else bool(robot) and entry.get("robot") == robot)
         own = (mine and isinstance(saved_s, (int, float))
                and isinstance(since_s, (int, float)) and saved_s >= since_s)
-        shared = any(_same_file(mine, entry.get("robot"), entry.get("generation"), saved_s)
-                     for mine in held)
+        shared = any(_same_file(kept, entry.get("robot"), entry.get("generation"), saved_s)
+                     for kept in held)
         if own or shared:
             whose = "these very tables" if own else "it"
             raise TableError(f"{name}: holds generation {entry.get('generation')} of robot "
