@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 from robotd.clock import Clock, RealClock, SimClock
 from robotd.config import DEFAULT_CONFIG_PATH, Config, load_config, with_overrides
+from robotd.endpoints_file import ENDPOINTS_NAME
 from robotd.errors import ConfigError
 from robotd.fault_reports import FaultReporter
 from robotd.hal.base import PowerStatus
@@ -204,21 +205,21 @@ class Daemon:
         assert self.telemetry is not None and self.control is not None
         info = {"pid": os.getpid(), "telemetry": self.telemetry.endpoint,
                 "control": self.control.endpoint, "robot": self.robot_id}
-        tmp = state_dir / f".endpoints.json.{os.getpid()}"
+        tmp = state_dir / f".{ENDPOINTS_NAME}.{os.getpid()}"
         try:
             tmp.write_text(json.dumps(info) + "\n")
-            tmp.replace(state_dir / "endpoints.json")
+            tmp.replace(state_dir / ENDPOINTS_NAME)
         except OSError as exc:
             # Only a convenience for the clients on this machine: the robot runs without it.
             tmp.unlink(missing_ok=True)
             log.warning("cannot write %s (%s): clients must be given the endpoints "
-                        "(telemetry %s, control %s)", state_dir / "endpoints.json",
+                        "(telemetry %s, control %s)", state_dir / ENDPOINTS_NAME,
                         exc.strerror or exc, info["telemetry"], info["control"])
 
     def _remove_endpoints(self) -> None:
         # A stopped daemon has no endpoints: a client must not read a dead pid's ports.
         assert self.store is not None
-        path = self.store.state_dir / "endpoints.json"
+        path = self.store.state_dir / ENDPOINTS_NAME
         try:
             if json.loads(path.read_text()).get("pid") == os.getpid():
                 path.unlink()
