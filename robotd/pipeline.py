@@ -34,6 +34,22 @@ class Sensed:
     power: PowerStatus
 
 
+def head_at_exposure(last: tuple[float, float, float] | None, stamp_s: float, now_s: float,
+                     pan_deg: float, tilt_deg: float) -> tuple[float, float]:
+    """The head's (pan, tilt) at ``stamp_s``, between ``last`` (time, pan, tilt) and now's.
+
+    The angles read now are up to a frame period (67 ms at 15 fps) newer than the frame: a
+    search sweeping at 120 deg/s would see every object 4-8 deg off, always to the side the
+    sweep goes (and a sweep always starts the same way).  Linear between the two readings; a
+    frame older than ``last`` takes ``last``'s angles, one not older than now takes now's.
+    """
+    if last is None or stamp_s >= now_s or now_s <= last[0]:
+        return pan_deg, tilt_deg
+    then_s, then_pan, then_tilt = last
+    share = min(max((stamp_s - then_s) / (now_s - then_s), 0.0), 1.0)
+    return then_pan + share * (pan_deg - then_pan), then_tilt + share * (tilt_deg - then_tilt)
+
+
 class Pipeline:
     """Perception and decision over an open HAL, for a brain."""
 
@@ -55,6 +71,9 @@ class Pipeline:
                                       head_forward_mm=config.vision.head_forward_mm)
         self.odometry = OdometryIntegrator(config.robot.wheel_base_mm)
         self._last_frame_seq = -1
+        # The head as the last tick read it, (time, pan, tilt): a frame was exposed between
+        # two readings, and the head may have turned since (see head_at).
+        self._last_head: tuple[float, float, float] | None = None
 
     def _extractor(self, config: Config) -> ObjectExtractor:
         from robotd.vision import ObjectExtractor
@@ -72,6 +91,11 @@ class Pipeline:
             self.extractor = self._extractor(config)
         self.config = config
 
+    def head_at(self, stamp_s: float, now_s: float, pan_deg: float,
+                tilt_deg: float) -> tuple[float, float]:
+        """The head's (pan, tilt) at the exposure of a frame (:func:`head_at_exposure`)."""
+        return head_at_exposure(self._last_head, stamp_s, now_s, pan_deg, tilt_deg)
+
     def sense_and_decide(self, now_s: float, *, paused: bool = False) -> Sensed:
         """Read the devices, perceive, and let the brain choose (unless paused)."""
         from robotd.asm.types import Observation
@@ -85,16 +109,21 @@ class Pipeline:
         stats.lap("camera")
 
         detections: list[Detection] | None = None
+        frame_pan_deg, frame_tilt_deg = pan_deg, tilt_deg
         if frame is not None and frame.seq != self._last_frame_seq:
             self._last_frame_seq = frame.seq
-            detections = self.extractor.detect(frame.image, pan_deg, tilt_deg=tilt_deg)
+            frame_pan_deg, frame_tilt_deg = self.head_at(frame.stamp_s, now_s, pan_deg,
+                                                         tilt_deg)
+            detections = self.extractor.detect(frame.image, frame_pan_deg,
+                                               tilt_deg=frame_tilt_deg)
+        self._last_head = (now_s, pan_deg, tilt_deg)
         stats.lap("vision")
 
         motion = self.odometry.step(odo)
         if not motion.is_still:
             self.sensors.predict(motion.forward_mm, motion.left_mm, motion.turn_deg)
         if detections is not None:
-            self.sensors.update(detections, pan_deg, tilt_deg=tilt_deg)
+            self.sensors.update(detections, frame_pan_deg, tilt_deg=frame_tilt_deg)
         stats.lap("filters")
 
         outcome = hal.arena.outcome() if hal.arena is not None else None
