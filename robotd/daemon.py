@@ -80,6 +80,9 @@ class Daemon:
         self.stats = TickStats()
         self.tick_count = 0
         self.paused = False
+        # The drive is faulted (the board unplugged or hung): the robot holds as if paused.
+        # Commands that never reach the wheels must not be learned from as if they had.
+        self.held = False
         self.episode = 0
         self._episode_start_s = 0.0
         self._paused_at_s = 0.0
@@ -385,7 +388,8 @@ class Daemon:
         stats = self.stats
         stats.begin_tick()
         now_s = self.clock.monotonic()
-        sensed = self.pipeline.sense_and_decide(now_s, paused=self.paused)
+        self._hold_while_the_drive_is_faulted()
+        sensed = self.pipeline.sense_and_decide(now_s, paused=self.paused or self.held)
         # At once: the least delay from the picture to the wheels, and a pause or an episode's
         # end below stops the wheels after this command, not before it (then undone by it).
         self.pipeline.act(sensed.command)
@@ -398,6 +402,19 @@ class Daemon:
         stats.lap("telemetry")
         stats.end_tick()
         self.tick_count += 1
+
+    def _hold_while_the_drive_is_faulted(self) -> None:
+        assert self.hal is not None
+        fault = self.hal.faults().get("drive")
+        if (fault is not None) == self.held:
+            return
+        self.held = fault is not None
+        if self.held:
+            self._stop_wheels()
+            log.warning("the drive is faulted (%s): holding, without deciding or learning, "
+                        "until it recovers", fault)
+        else:
+            log.info("the drive is back: deciding and learning again")
 
     def _episode_bookkeeping(self, now_s: float, outcome: Outcome | None) -> None:
         arena = self.hal.arena if self.hal is not None else None
@@ -518,6 +535,8 @@ class Daemon:
             tel.publish("perception", self.pipeline.sensors.telemetry(detections), now_s)
         if tel.due("asm", now_s) or tel.due("learn", now_s):
             fields = self.brain.telemetry()
+            if self.held and not self.paused:  # the same, and why
+                fields["asm"].update(status="held", primitive="stop")
             if self.paused:  # the wheels are stopped: say so, not what the brain last chose
                 fields["asm"].update(status="paused", primitive="stop")
             for topic in ("asm", "learn"):

@@ -133,7 +133,8 @@ class AsmFields(TypedDict):
     action_pattern: str | None  # the running action pattern
     primitive: str | None  # the primitive motor action of this tick
     exploring: NotRequired[bool]  # a pattern runs that no DBM chose
-    status: NotRequired[str]  # idle, running, reached, gave_up; paused (a control pause)
+    status: NotRequired[str]  # idle, running, reached, gave_up; paused (a control pause),
+    # held (the drive is faulted: docs/hal.md)
     pf: NotRequired[dict[str, float]]  # active perception filters -> value
     tick: NotRequired[int]
 

@@ -77,6 +77,29 @@ def test_a_fault_and_its_recovery_are_events_and_show_in_health(tmp_path: Path) 
     assert healths[-1] == {}
 
 
+def test_the_robot_holds_without_learning_while_its_drive_is_faulted(tmp_path: Path) -> None:
+    # An unplugged or hung board: commands never reach the wheels, so none is learned from.
+    daemon = _daemon(tmp_path)
+    lost = {"drive": "serial: no reply for 0.5 s (reconnecting)"}
+    with _listening(daemon) as messages:
+        assert daemon.hal is not None and daemon.brain is not None
+        _tick(daemon, 30)
+        before = daemon.brain.changes()
+        stopped: list[tuple[float, float]] = []
+        daemon.hal.drive.set_wheel_speeds = (  # type: ignore[method-assign]
+            lambda left, right: stopped.append((left, right)))
+        daemon.hal.drive.stop = lambda: stopped.append((0.0, 0.0))  # type: ignore[method-assign]
+        daemon.hal.faults = lambda: dict(lost)  # type: ignore[method-assign]
+        _tick(daemon, 20)
+        assert daemon.held and daemon.brain.changes() == before  # no decision, no learning
+        assert stopped == [(0.0, 0.0)]  # the wheels stopped once, and no command after
+        daemon.hal.faults = lambda: {}  # type: ignore[method-assign]
+        _tick(daemon, 20)
+        assert not daemon.held and stopped[-1] != (0.0, 0.0)  # commands again
+    held = [p for t, p in messages if t == "asm" and p.get("status") == "held"]
+    assert held and all(p["primitive"] == "stop" for p in held)
+
+
 def test_the_link_counters_are_in_health_and_a_board_restart_is_an_event(tmp_path: Path) -> None:
     daemon = _daemon(tmp_path)
     stats = {"frames_rx": 10, "crc_errors": 0, "board_resets": 0}
