@@ -1,7 +1,8 @@
 """The ``file://`` camera backend: replay a recorded video, paced by the daemon's clock.
 
 URL: ``file:///path/run.avi?loop=1&fps=15``.  ``fps`` defaults to the file's own rate (and to
-the configured camera rate if the file does not say).  Without ``loop`` the camera reports
+the configured camera rate if the file does not say).  A still image (``scene.png``) is one
+frame, decoded once, at the configured camera rate.  Without ``loop`` the camera reports
 ``end of recording`` after the last frame and returns no more frames.
 
 Frame *n* is shown from ``start + n / fps`` on the daemon's clock, so a replay in a ``--fast``
@@ -41,7 +42,11 @@ class FileCamera(Camera):
         self.path = path
         self.loop = loop
         self._fps_override = fps
+        self._default_fps = default_fps
         self._clock = clock
+        # A still image (a photo, not a video), decoded once: a large one takes a second to
+        # decode, and looping it must not cost that per frame.
+        self._still: Any = None
         self._cap: Any = None
         self._start_s = 0.0
         self._index = -1  # index (in the timeline) of the frame now in self._frame
@@ -55,12 +60,23 @@ class FileCamera(Camera):
         if not os.path.isfile(self.path):
             why = "a folder, not a video file" if os.path.isdir(self.path) else "no such file"
             raise HalError(f"cannot open camera recording {self.path}: {why}")
-        cap = self._open_capture()
-        file_fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
-        if self._fps_override is None and math.isfinite(file_fps) and 0 < file_fps <= 240:
-            self.fps = file_fps
-        self.frame_count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
-        self._cap = cap
+        self._still = None
+        if cv2.haveImageReader(self.path):
+            image = cv2.imread(self.path, cv2.IMREAD_COLOR)
+            if image is None:
+                raise HalError(f"cannot open camera recording {self.path}: an image OpenCV "
+                               "cannot decode")
+            # One picture, shown as frames at the camera's rate (an image has none of its own).
+            self._still = self._fit(image)
+            self.fps = self._fps_override or self._default_fps
+            self.frame_count = 1
+        else:
+            cap = self._open_capture()
+            file_fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+            if self._fps_override is None and math.isfinite(file_fps) and 0 < file_fps <= 240:
+                self.fps = file_fps
+            self.frame_count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+            self._cap = cap
         self._index = -1
         self._file_index = -1
         self._ended = False
@@ -115,6 +131,15 @@ class FileCamera(Camera):
         return True
 
     def _read_next(self, *, decode: bool) -> bool:
+        if self._still is not None:  # the same picture as a new frame, if it loops
+            if self._file_index >= 0 and not self.loop:
+                self._ended = True
+                self._fault = "end of recording (a still image is one frame: ?loop=1 repeats it)"
+                return False
+            self._file_index = 0
+            self._frame = Frame(self._still, self._start_s + (self._index + 1) / self.fps,
+                                self._index + 1)
+            return True
         cap = self._cap
         ok = cap.grab()
         if not ok and self.loop and self._file_index >= 0:

@@ -135,3 +135,31 @@ def test_close_is_idempotent_and_reopen_restarts(tmp_path, clock, sim_settings) 
     camera.open()
     assert camera.latest().seq == 0
     camera.close()
+
+
+def test_a_looped_still_image_is_decoded_once_at_the_cameras_rate(
+        tmp_path, clock, sim_settings, monkeypatch: pytest.MonkeyPatch) -> None:
+    still = tmp_path / "scene.png"
+    image = np.zeros((480, 640, 3), np.uint8)
+    image[:, :, 2] = 70
+    assert cv2.imwrite(str(still), image)
+    decoded: list[str] = []
+    real_imread = cv2.imread
+    monkeypatch.setattr(cv2, "imread", lambda *a: decoded.append(a[0]) or real_imread(*a))
+    monkeypatch.setattr(cv2, "VideoCapture", None)  # an image is not opened as a video
+    with create_camera(f"file://{still}?loop=1", sim_settings) as camera:
+        assert camera.fps == 15.0  # the configured rate, not OpenCV's 25 for an image
+        frames = []
+        for _ in range(40):
+            clock.advance(0.1)
+            frames.append(camera.latest())
+        assert all(f is not None and _number(f) == 7 for f in frames)
+        assert frames[-1].image.shape == (48, 64, 3)  # fitted to the camera
+        seqs = [f.seq for f in frames]
+        assert seqs == sorted(set(seqs)) and seqs[-1] == 60  # new frames, 15 a second
+        assert camera.fault is None
+    assert decoded == [str(still)]  # a large photo decoded once, not once per frame
+    with create_camera(f"file://{still}", sim_settings) as camera:  # without loop: one frame
+        assert camera.latest() is not None
+        clock.advance(0.2)
+        assert camera.latest() is None and camera.fault.startswith("end of recording (a still")
