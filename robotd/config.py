@@ -711,6 +711,15 @@ class Config:
                     f"{', '.join(missing)} in [actions.primitives] (have: "
                     f"{', '.join(self.actions.primitives)})")
         self._check_mirrored_repertoires()
+        # A primitive the wheels cannot run as written would be clamped to the top speed by
+        # the drive, silently: the robot would not do what its tables say it does.
+        top = self.robot.max_speed_mm_s
+        for name, p in self.actions.primitives.items():
+            for side, speed in (("left_mm_s", p.left_mm_s), ("right_mm_s", p.right_mm_s)):
+                if abs(speed) > top:
+                    raise ConfigError(
+                        f"[actions.primitives.{name}] {side} = {speed:g}: above [robot] "
+                        f"max_speed_mm_s ({top:g}), which the drive clamps it to")
         # The head's default tilt is one the pan/tilt unit can take: the gaze and the search
         # command it, and the camera model projects from it.
         pt = self.pantilt

@@ -71,6 +71,9 @@ def test_a_new_object_can_be_added() -> None:
     ({"pantilt": {"pan_max_deg": 400}}, "[pantilt] pan_max_deg = 400.0: must be in [-180, 180]"),
     ({"robot": {"max_speed_mm_s": 40000}},
      "[robot] max_speed_mm_s = 40000.0: must be at most 10000"),
+    # a primitive the drive would clamp: the robot would not do what its tables say
+    ({"actions": {"primitives": {"moveF": {"left_mm_s": 900, "right_mm_s": 200}}}},
+     "[actions.primitives.moveF] left_mm_s = 900: above [robot] max_speed_mm_s (300)"),
     ({"nonsense": {}}, "[top level]: unknown key 'nonsense'"),
 ])
 def test_bad_values_name_the_key_and_the_value(data: dict, message: str) -> None:
