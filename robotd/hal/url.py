@@ -26,6 +26,9 @@ class HalUrl:
         parts = urlsplit(text)
         if not parts.scheme:
             raise HalError(f"HAL URL {text!r} has no scheme (expected e.g. sim://pbig)")
+        if parts.fragment or text.endswith("#"):
+            raise HalError(f"HAL URL {text!r}: a fragment (#...) means nothing here; "
+                           "parameters go after ?")
         pairs = parse_qsl(parts.query, keep_blank_values=True)
         params: dict[str, str] = {}
         for key, value in pairs:

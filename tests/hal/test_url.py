@@ -41,6 +41,9 @@ def test_repeated_parameters_and_missing_schemes_are_refused() -> None:
         HalUrl.parse("sim://pbig?seed=1&seed=2")
     with pytest.raises(HalError, match="no scheme"):
         HalUrl.parse("/dev/ttyUSB0")
+    for text in ("sim://pbig#seed=3", "sim://pbig?seed=3#"):  # a typo for ?, or a stray #
+        with pytest.raises(HalError, match="a fragment"):
+            HalUrl.parse(text)
 
 
 def test_unknown_schemes_list_the_known_ones() -> None:
