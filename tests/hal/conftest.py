@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -100,3 +101,18 @@ def linked(settings: HalSettings) -> Iterator[tuple[Hal, PtyBoard, KinematicPlan
     finally:
         hal.close()
         hal.close()  # idempotent
+
+
+@pytest.fixture
+def linked_slow_to_reconnect(settings: HalSettings
+                             ) -> Iterator[tuple[Hal, PtyBoard, KinematicPlant]]:
+    """As ``linked``, but the link waits 0.6 s before it reconnects: a one-off fault (a burst
+    of garbage) lasts long enough to be looked at, however late the test's thread runs."""
+    plant = KinematicPlant()
+    timing = dataclasses.replace(FAST_TIMING, backoff_min_s=0.6, backoff_max_s=1.2)
+    hal, board = create_linked_robot(plant, StubCamera(), settings, timing=timing)
+    hal.open()
+    try:
+        yield hal, board, plant
+    finally:
+        hal.close()

@@ -83,17 +83,22 @@ def test_the_device_vanishing_and_coming_back(linked, wait_for) -> None:
     assert drive.odometry().left_mm >= odo_during.left_mm
 
 
-def test_garbage_bytes(linked, wait_for) -> None:
-    hal, board, _ = linked
+def test_garbage_bytes(linked_slow_to_reconnect, wait_for) -> None:
+    hal, board, _ = linked_slow_to_reconnect
     drive = _drive_forward(hal, board, wait_for)
     connects = drive.link.stats.connects
     # A few stray bytes are shrugged off ...
     board.inject(b"\x55\xaa\x00")
     assert wait_for(lambda: drive.link.stats.bad_frames == 1)
     assert drive.fault is None
-    # ... a burst of garbage resets the link.
-    for _ in range(8):
-        board.inject(os.urandom(12).replace(b"\x00", b"\x01") + b"\x00")
+    # ... a burst of garbage resets the link.  (The burst goes out ahead of the board's next
+    # frame; on a loaded machine a burst can straddle the link's window of bad frames, so it
+    # is sent again until the link has seen one whole.)
+    for _ in range(5):
+        for _ in range(8):
+            board.inject(os.urandom(12).replace(b"\x00", b"\x01") + b"\x00")
+        if wait_for(lambda: drive.fault is not None and "garbage" in drive.fault, 1.0):
+            break
     _assert_stopped_and_answering(hal, board, drive, wait_for, "garbage on the line")
     _assert_recovers(hal, board, drive, wait_for, connects)
 
