@@ -156,4 +156,5 @@ class Pipeline:
         """A new episode: the objects may be anywhere, the pose starts again."""
         self.sensors.reset()
         self.odometry.reset()
+        self._last_head = None  # the head may have been put back too: no reading to span
         self.brain.reset()
