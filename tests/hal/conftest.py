@@ -90,11 +90,10 @@ def settings() -> HalSettings:
     return HalSettings(clock=RealClock())
 
 
-@pytest.fixture
-def linked(settings: HalSettings) -> Iterator[tuple[Hal, PtyBoard, KinematicPlant]]:
-    """An open HAL whose drive, head and power talk to an emulated board over a pty."""
+def _linked(settings: HalSettings, timing: LinkTiming
+            ) -> Iterator[tuple[Hal, PtyBoard, KinematicPlant]]:
     plant = KinematicPlant()
-    hal, board = create_linked_robot(plant, StubCamera(), settings, timing=FAST_TIMING)
+    hal, board = create_linked_robot(plant, StubCamera(), settings, timing=timing)
     hal.open()
     try:
         yield hal, board, plant
@@ -104,15 +103,15 @@ def linked(settings: HalSettings) -> Iterator[tuple[Hal, PtyBoard, KinematicPlan
 
 
 @pytest.fixture
+def linked(settings: HalSettings) -> Iterator[tuple[Hal, PtyBoard, KinematicPlant]]:
+    """An open HAL whose drive, head and power talk to an emulated board over a pty."""
+    yield from _linked(settings, FAST_TIMING)
+
+
+@pytest.fixture
 def linked_slow_to_reconnect(settings: HalSettings
                              ) -> Iterator[tuple[Hal, PtyBoard, KinematicPlant]]:
     """As ``linked``, but the link waits 0.6 s before it reconnects: a one-off fault (a burst
     of garbage) lasts long enough to be looked at, however late the test's thread runs."""
-    plant = KinematicPlant()
-    timing = dataclasses.replace(FAST_TIMING, backoff_min_s=0.6, backoff_max_s=1.2)
-    hal, board = create_linked_robot(plant, StubCamera(), settings, timing=timing)
-    hal.open()
-    try:
-        yield hal, board, plant
-    finally:
-        hal.close()
+    yield from _linked(settings, dataclasses.replace(FAST_TIMING, backoff_min_s=0.6,
+                                                     backoff_max_s=1.2))
