@@ -744,9 +744,26 @@ def _version() -> str:
     return __version__
 
 
+#: the config keys ``robotd run``'s options set: a refusal of one names the option too
+_OPTION_OF_KEY = {("hal", "url"): "--hal", ("hal", "camera_url"): "--camera",
+                  ("persist", "state_dir"): "--state-dir", ("run", "seed"): "--seed",
+                  ("run", "mode"): "--mode", ("telemetry", "endpoint"): "--telemetry",
+                  ("control", "endpoint"): "--control", ("robot", "id"): "--robot-id",
+                  ("log", "level"): "--log-level"}
+
+
 def config_for_run(args: argparse.Namespace) -> Config:
     """The config file plus the command line's overrides."""
-    return with_overrides(load_config(args.config), **command_line_overrides(args))
+    config = load_config(args.config)
+    overrides = command_line_overrides(args)
+    try:
+        return with_overrides(config, **overrides)
+    except ConfigError as exc:
+        text = str(exc)
+        for (section, key), option in _OPTION_OF_KEY.items():
+            if key in overrides.get(section, {}) and text.startswith(f"[{section}] {key} "):
+                raise ConfigError(f"{text} (given as {option})") from None
+        raise
 
 
 def command_line_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:

@@ -49,7 +49,11 @@ def test_other_empty_run_options_are_refused_by_the_config(
     for option, key in (("--hal", "[hal] url"), ("--telemetry", "[telemetry] endpoint"),
                         ("--control", "[control] endpoint")):
         code = main(["run", "--fast", "--ticks", "1", "--state-dir", str(tmp_path), option, ""])
-        assert code == 2 and f"{key} = '': must" in capsys.readouterr().err
+        err = capsys.readouterr().err
+        assert code == 2 and f"{key} = '': must" in err and f"(given as {option})" in err
+    code = main(["run", "--fast", "--ticks", "1", "--state-dir", str(tmp_path), "--seed", "-1"])
+    err = capsys.readouterr().err
+    assert code == 2 and "[run] seed = -1: must be in" in err and "(given as --seed)" in err
 
 
 @pytest.mark.parametrize("command", [
