@@ -388,7 +388,9 @@ class Daemon:
         stats = self.stats
         stats.begin_tick()
         now_s = self.clock.monotonic()
-        self._hold_while_the_drive_is_faulted()
+        assert self.hal is not None
+        self._faults = self.hal.faults()  # once a tick: the hold below, then health, events
+        self._hold_while_the_drive_is_faulted(self._faults.get("drive"))
         sensed = self.pipeline.sense_and_decide(now_s, paused=self.paused or self.held)
         # At once: the least delay from the picture to the wheels, and a pause or an episode's
         # end below stops the wheels after this command, not before it (then undone by it).
@@ -403,9 +405,7 @@ class Daemon:
         stats.end_tick()
         self.tick_count += 1
 
-    def _hold_while_the_drive_is_faulted(self) -> None:
-        assert self.hal is not None
-        fault = self.hal.faults().get("drive")
+    def _hold_while_the_drive_is_faulted(self, fault: str | None) -> None:
         if (fault is not None) == self.held:
             return
         self.held = fault is not None
@@ -516,9 +516,7 @@ class Daemon:
         assert self.hal is not None and self.brain is not None and self.telemetry is not None
         assert self.pipeline is not None
         tel = self.telemetry
-        faults = self.hal.faults()
-        self._faults = faults
-        for report in self._fault_reporter.update(now_s, faults):
+        for report in self._fault_reporter.update(now_s, self._faults):
             if report.fault is not None:
                 tel.event("fault", report.message, level="warning", device=report.device,
                           changes=report.changes)
@@ -535,10 +533,9 @@ class Daemon:
             tel.publish("perception", self.pipeline.sensors.telemetry(detections), now_s)
         if tel.due("asm", now_s) or tel.due("learn", now_s):
             fields = self.brain.telemetry()
-            if self.held and not self.paused:  # the same, and why
-                fields["asm"].update(status="held", primitive="stop")
-            if self.paused:  # the wheels are stopped: say so, not what the brain last chose
-                fields["asm"].update(status="paused", primitive="stop")
+            if self.paused or self.held:  # the wheels are stopped: say so, and why
+                fields["asm"].update(status="paused" if self.paused else "held",
+                                     primitive="stop")
             for topic in ("asm", "learn"):
                 if tel.due(topic, now_s):
                     tel.publish(topic, fields[topic], now_s)
@@ -744,24 +741,26 @@ def _version() -> str:
     return __version__
 
 
-#: the config keys ``robotd run``'s options set: a refusal of one names the option too
-_OPTION_OF_KEY = {("hal", "url"): "--hal", ("hal", "camera_url"): "--camera",
-                  ("persist", "state_dir"): "--state-dir", ("run", "seed"): "--seed",
-                  ("run", "mode"): "--mode", ("telemetry", "endpoint"): "--telemetry",
-                  ("control", "endpoint"): "--control", ("robot", "id"): "--robot-id",
-                  ("log", "level"): "--log-level"}
+#: ``robotd run``'s options that set a config key: (argument, section, key, option)
+_RUN_OPTIONS = (("hal", "hal", "url", "--hal"), ("camera", "hal", "camera_url", "--camera"),
+                ("state_dir", "persist", "state_dir", "--state-dir"),
+                ("seed", "run", "seed", "--seed"), ("mode", "run", "mode", "--mode"),
+                ("telemetry", "telemetry", "endpoint", "--telemetry"),
+                ("control", "control", "endpoint", "--control"),
+                ("robot_id", "robot", "id", "--robot-id"), ("log_level", "log", "level",
+                                                            "--log-level"))
 
 
 def config_for_run(args: argparse.Namespace) -> Config:
-    """The config file plus the command line's overrides."""
+    """The config file plus the command line's overrides (a refused one names its option)."""
     config = load_config(args.config)
     overrides = command_line_overrides(args)
     try:
         return with_overrides(config, **overrides)
     except ConfigError as exc:
         text = str(exc)
-        for (section, key), option in _OPTION_OF_KEY.items():
-            if key in overrides.get(section, {}) and text.startswith(f"[{section}] {key} "):
+        for attr, section, key, option in _RUN_OPTIONS:
+            if getattr(args, attr) is not None and text.startswith(f"[{section}] {key} "):
                 raise ConfigError(f"{text} (given as {option})") from None
         raise
 
@@ -773,25 +772,12 @@ def command_line_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]
     is, so that the config's check refuses it, rather than leaving the default in its place.
     """
     overrides: dict[str, dict[str, Any]] = {}
-    if args.hal is not None:
-        # Another robot: its own camera too, unless --camera names one.
-        overrides.setdefault("hal", {}).update(url=args.hal, camera_url="")
-    if args.camera is not None:
-        overrides.setdefault("hal", {})["camera_url"] = args.camera
-    if args.state_dir is not None:
-        overrides.setdefault("persist", {})["state_dir"] = args.state_dir
-    if args.seed is not None:
-        overrides.setdefault("run", {})["seed"] = args.seed
-    if args.mode is not None:
-        overrides.setdefault("run", {})["mode"] = args.mode
-    if args.telemetry is not None:
-        overrides.setdefault("telemetry", {})["endpoint"] = args.telemetry
-    if args.control is not None:
-        overrides.setdefault("control", {})["endpoint"] = args.control
-    if args.robot_id is not None:
-        overrides.setdefault("robot", {})["id"] = args.robot_id
-    if args.log_level is not None:
-        overrides.setdefault("log", {})["level"] = args.log_level
+    if args.hal is not None:  # another robot: its own camera too, unless --camera names one
+        overrides["hal"] = {"camera_url": ""}
+    for attr, section, key, _option in _RUN_OPTIONS:
+        value = getattr(args, attr)
+        if value is not None:
+            overrides.setdefault(section, {})[key] = value
     return overrides
 
 

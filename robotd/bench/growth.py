@@ -67,7 +67,7 @@ def _sample(daemon: Any, started: float, *, sizes: bool = True) -> dict[str, Any
     """One sample of the child's memory and tables (their bytes only with ``sizes``).
 
     Measuring the tables' bytes walks every object and builds a snapshot, in the daemon's
-    own heap: done at every sample it left some of that resident (+0.3 MB over 100k ticks),
+    own heap: done at every sample it left some of that resident (0.2-0.3 MB over 100k ticks),
     so it is done where the growth is read, at the baseline and at the end.
     """
     memory = parse_status(Path("/proc/self/status").read_text())
@@ -108,14 +108,13 @@ def child(ticks: int, every: int, state_dir: Path, baseline: int = 0) -> None:
         daemon.setup()
         print(json.dumps({"setup": _sample(daemon, started),
                           "max_ltm_edges": config.learn.max_ltm_edges}), flush=True)
-        sized_baseline = False
         while daemon.tick_count < ticks:
             daemon.max_ticks = min(ticks, daemon.tick_count + every)
             daemon.run()  # Daemon.run's own loop on simulated time, as ``--fast``
-            # the tables' bytes where the growth is read: the baseline and the end
-            sizes = daemon.tick_count >= ticks or (
-                not sized_baseline and daemon.tick_count >= baseline)
-            sized_baseline = sized_baseline or (sizes and daemon.tick_count >= baseline)
+            # the tables' bytes where the growth is read: the first sample at or after the
+            # baseline (as _result takes it), and the last
+            tick = daemon.tick_count
+            sizes = tick >= ticks or tick - every < baseline <= tick
             print(json.dumps(_sample(daemon, started, sizes=sizes)), flush=True)
     finally:
         daemon.close()
